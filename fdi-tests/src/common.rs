@@ -309,14 +309,69 @@ impl RefAccumulator {
     }
 }
 
-/// Outcome of [`ResidualFront::feed`] for one observation.
+/// How the reference statistics become the standardisation constants of
+/// x = (ε − shift)/scale ([`ResidualFront::with_scaling`]). With a known reference every variant
+/// uses (μ0, σ0); they differ for an estimated one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Scaling {
+    /// (μ̂0, σ̂0): r = (ε − μ̂0)/σ̂0. The default; CUSUMs, GLR, Page–Hinkley, Student, centred
+    /// Fisher.
+    #[default]
+    MeanSigma,
+    /// (0, σ̂0): the innovation has zero mean under H0, so only the spread is estimated
+    /// (χ², SPEC 5: β = Σ(ε/σ̂0)²).
+    ZeroMeanSigma,
+    /// (0, √(Σε²/N)): scaled by the reference's root mean square about zero (Fisher's mean-square
+    /// form, whose s2² is that mean square).
+    RootMeanSquare,
+}
+
+impl Scaling {
+    /// (shift, scale) for the reference `s` (f64, once per reference).
+    pub fn constants(self, s: &RefStats) -> (f64, f64) {
+        match (self, *s) {
+            (Scaling::MeanSigma, _) | (_, RefStats::Known { .. }) => (s.mean(), s.sigma()),
+            (Scaling::ZeroMeanSigma, RefStats::Estimated { .. }) => (0.0, s.sigma()),
+            (Scaling::RootMeanSquare, RefStats::Estimated { mean_square, .. }) => {
+                (0.0, sqrt64(mean_square))
+            }
+        }
+    }
+
+    /// The standardisation for the reference `s`.
+    pub fn standardise<T: Real>(self, s: &RefStats) -> Standardise<T> {
+        let (shift, scale) = self.constants(s);
+        Standardise::new(shift, scale)
+    }
+}
+
+/// Outcome of [`ResidualFront::next`]: the standardised residual to test, or the decision to return
+/// instead.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[must_use]
+pub enum Next<T> {
+    /// A usable sample of the monitoring phase.
+    Residual {
+        /// The standardised residual x = (ε − shift)/scale ([`Scaling`]).
+        r: T,
+        /// ε as selected by the [`ResidualInput`] (ε or ε/√scale), before standardisation.
+        raw: T,
+    },
+    /// Return this decision: invalid sample (NaN policy), warm-up (before or during the
+    /// reference, including the sample that completes it), or `Invalid` because the reference has
+    /// no usable spread.
+    Return(Decision),
+}
+
+/// Outcome of [`ResidualFront::feed`] for one observation (the lower-level form of
+/// [`ResidualFront::next`], for tests that standardise the residual themselves).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Feed<T> {
     /// The decision is already known (invalid sample, warm-up).
     Decided(Decision),
     /// This sample completed the reference; the test sets its constants and reports warm-up.
     ReferenceDone(RefStats),
-    /// A usable residual for the monitoring phase.
+    /// A usable residual for the monitoring phase (not standardised).
     Sample(T),
 }
 
@@ -355,30 +410,53 @@ impl NanGuard {
 }
 
 /// The front end every residual-stream test runs first: residual selection ([`ResidualInput`]), the
-/// NaN policy and the reference window. [`ResidualFront::feed`] returns either a finished decision
-/// (invalid sample, warm-up), the reference statistics at the sample that completes the reference, or
-/// a usable residual for the monitoring phase. See docs/adding-a-residual-test.md.
+/// NaN policy, the reference window and the standardisation ([`Scaling`]), in the detector's scalar
+/// `T`. [`ResidualFront::next`] hands out the next standardised residual, or the decision to return
+/// instead (invalid sample, warm-up); [`ResidualFront::feed`] is the same without the
+/// standardisation. See docs/adding-a-residual-test.md.
+///
+/// ```
+/// use fdi_tests::common::{Next, ResidualFront};
+/// use fdi_tests::{NanPolicy, Reference, ResidualInput};
+/// use fdi_traits::{Decision, Observation};
+/// let mut f = ResidualFront::<f64>::new(
+///     Reference::Known { mean: 1.0, sigma: 2.0 }, ResidualInput::Raw, NanPolicy::Invalid);
+/// assert_eq!(f.next(&Observation::of_residual(0, 5.0)), Next::Residual { r: 2.0, raw: 5.0 });
+/// assert_eq!(f.next(&Observation::of_residual(1, f64::NAN)), Next::Return(Decision::Invalid));
+/// ```
 #[derive(Clone, Debug)]
-pub struct ResidualFront {
+pub struct ResidualFront<T> {
     reference: Reference,
     input: ResidualInput,
+    scaling: Scaling,
     nan: NanGuard,
     acc: RefAccumulator,
     stats: Option<RefStats>,
+    st: Standardise<T>,
 }
 
-impl ResidualFront {
-    /// A front end in its initial state (reference not yet estimated unless known).
+impl<T: Real> ResidualFront<T> {
+    /// A front end in its initial state (reference not yet estimated unless known), standardising
+    /// with [`Scaling::MeanSigma`].
     pub fn new(reference: Reference, input: ResidualInput, nan: NanPolicy) -> Self {
         let mut f = ResidualFront {
             reference,
             input,
+            scaling: Scaling::default(),
             nan: NanGuard::new(nan),
             acc: RefAccumulator::default(),
             stats: None,
+            st: Standardise::unset(),
         };
         f.reset();
         f
+    }
+
+    /// The same front end standardising with `scaling`.
+    pub fn with_scaling(mut self, scaling: Scaling) -> Self {
+        self.scaling = scaling;
+        self.reset();
+        self
     }
 
     /// Back to the initial state.
@@ -389,6 +467,10 @@ impl ResidualFront {
             Reference::Known { mean, sigma } => Some(RefStats::Known { mean, sigma }),
             Reference::Window { .. } => None,
         };
+        self.st = match &self.stats {
+            Some(s) => self.scaling.standardise(s),
+            None => Standardise::unset(),
+        };
     }
 
     /// Reports an invalid sample detected by the test itself (e.g. a missing covariance).
@@ -396,9 +478,40 @@ impl ResidualFront {
         self.nan.invalid()
     }
 
-    /// Processes one observation (see the type's docs).
+    /// The reference summary: known from construction, estimated once the reference window is
+    /// complete (`None` before).
+    pub fn reference_stats(&self) -> Option<RefStats> {
+        self.stats
+    }
+
+    /// The standardisation in use (unset before an estimated reference completes).
+    pub fn standardisation(&self) -> Standardise<T> {
+        self.st
+    }
+
+    /// Processes one observation: the standardised residual of a usable monitoring sample, or the
+    /// decision to return (see [`Next`]).
     #[inline(always)]
-    pub fn feed<T: Real>(&mut self, obs: &Observation<'_, T>) -> Feed<T> {
+    pub fn next(&mut self, obs: &Observation<'_, T>) -> Next<T> {
+        match self.feed(obs) {
+            Feed::Decided(d) => Next::Return(d),
+            Feed::ReferenceDone(_) => Next::Return(Decision::Warmup),
+            Feed::Sample(e) => {
+                if !self.st.is_set() {
+                    // The reference had no (finite) spread: nothing can be standardised.
+                    return Next::Return(Decision::Invalid);
+                }
+                Next::Residual {
+                    r: self.st.apply(e),
+                    raw: e,
+                }
+            }
+        }
+    }
+
+    /// Processes one observation without standardising it (see [`Feed`]).
+    #[inline(always)]
+    pub fn feed(&mut self, obs: &Observation<'_, T>) -> Feed<T> {
         let inn = &obs.innovation;
         let mut e = inn.error;
         if self.input == ResidualInput::Normalised {
@@ -434,6 +547,7 @@ impl ResidualFront {
             mean_square: self.acc.sum_sq / n as f64,
         };
         self.stats = Some(s);
+        self.st = self.scaling.standardise(&s);
         Feed::ReferenceDone(s)
     }
 }
@@ -538,6 +652,71 @@ mod tests {
         // Σ(x − 3)² = 4 + 1 + 0 + 9 = 14, /3
         assert!((var - 14.0 / 3.0).abs() < 1e-14);
         assert!((mean_square - 50.0 / 4.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn next_standardises_with_the_chosen_scaling() {
+        // Reference 1, 2, 3, 6 (μ̂0 = 3, σ̂0² = 14/3, Σε²/N = 12.5), then one monitoring sample.
+        let data = [1.0, 2.0, 3.0, 6.0, 10.0];
+        for (scaling, shift, scale) in [
+            (Scaling::MeanSigma, 3.0, sqrt64(14.0 / 3.0)),
+            (Scaling::ZeroMeanSigma, 0.0, sqrt64(14.0 / 3.0)),
+            (Scaling::RootMeanSquare, 0.0, sqrt64(12.5)),
+        ] {
+            let mut f = ResidualFront::<f64>::new(
+                Reference::Window { start: 0, len: 4 },
+                ResidualInput::Raw,
+                NanPolicy::Invalid,
+            )
+            .with_scaling(scaling);
+            for (k, &e) in data[..4].iter().enumerate() {
+                assert_eq!(
+                    f.next(&Observation::of_residual(k as u64, e)),
+                    Next::Return(Decision::Warmup)
+                );
+            }
+            let s = f.reference_stats().unwrap();
+            assert_eq!(scaling.constants(&s), (shift, scale));
+            let want = Standardise::<f64>::new(shift, scale).apply(10.0);
+            assert_eq!(
+                f.next(&Observation::of_residual(4, 10.0)),
+                Next::Residual { r: want, raw: 10.0 }
+            );
+            f.reset();
+            assert!(f.reference_stats().is_none() && !f.standardisation().is_set());
+        }
+        // Known references use (μ0, σ0) whatever the scaling.
+        let known = RefStats::Known {
+            mean: 1.0,
+            sigma: 2.0,
+        };
+        for scaling in [
+            Scaling::MeanSigma,
+            Scaling::ZeroMeanSigma,
+            Scaling::RootMeanSquare,
+        ] {
+            assert_eq!(scaling.constants(&known), (1.0, 2.0));
+        }
+    }
+
+    #[test]
+    fn next_refuses_a_reference_without_spread() {
+        let mut f = ResidualFront::<f32>::new(
+            Reference::Window { start: 0, len: 3 },
+            ResidualInput::Raw,
+            NanPolicy::AlarmAfter(1),
+        );
+        for k in 0..3 {
+            assert_eq!(
+                f.next(&Observation::of_residual(k, 0.5)),
+                Next::Return(Decision::Warmup)
+            );
+        }
+        // Invalid, but not through the NaN policy (which would alarm at once).
+        assert_eq!(
+            f.next(&Observation::of_residual(3, 1.0)),
+            Next::Return(Decision::Invalid)
+        );
     }
 
     #[test]

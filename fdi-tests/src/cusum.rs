@@ -6,10 +6,9 @@ use alloc::format;
 use fdi_traits::{Bounds, Decision, FdiError, Observation, Real, ResidualTest};
 
 use crate::common::{
-    Feed, Mode, NanPolicy, Reference, ResidualFront, ResidualInput, Standardise, Threshold,
-    check_nan, check_reference, check_threshold,
+    Mode, NanPolicy, Next, Reference, ResidualFront, ResidualInput, Threshold, check_nan,
+    check_reference, check_threshold,
 };
-use crate::window::known_standardise;
 
 /// Validates a sequential threshold `h` and resolves the bounds (nominal = `(-∞, h]`).
 pub(crate) fn sequential_bounds(h: f64, threshold: &Threshold) -> Result<Bounds, FdiError> {
@@ -78,8 +77,7 @@ impl Default for CusumConfig {
 #[derive(Clone, Debug)]
 pub struct Cusum<T: Real> {
     cfg: CusumConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     bounds: Bounds,
     nu: T,
     gp: T,
@@ -100,7 +98,6 @@ impl<T: Real> Cusum<T> {
         check_nan(&cfg.nan)?;
         Ok(Cusum {
             front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
             bounds,
             nu: T::lit(cfg.drift),
             gp: T::zero(),
@@ -132,38 +129,28 @@ impl<T: Real> ResidualTest<T> for Cusum<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                self.st = Standardise::new(s.mean(), s.sigma());
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                let r = self.st.apply(e);
-                let zero = T::zero();
-                self.gp = (self.gp + r - self.nu).max(zero);
-                let g = if self.cfg.mode == Mode::TwoSided {
-                    self.gm = (self.gm - r - self.nu).max(zero);
-                    self.gp.max(self.gm)
-                } else {
-                    self.gp
-                };
-                let d = Decision::classify(g.to_f64(), self.bounds);
-                if self.cfg.restart && d.is_alarm() {
-                    self.gp = zero;
-                    self.gm = zero;
-                }
-                d
-            }
+        let r = match self.front.next(obs) {
+            Next::Residual { r, .. } => r,
+            Next::Return(d) => return d,
+        };
+        let zero = T::zero();
+        self.gp = (self.gp + r - self.nu).max(zero);
+        let g = if self.cfg.mode == Mode::TwoSided {
+            self.gm = (self.gm - r - self.nu).max(zero);
+            self.gp.max(self.gm)
+        } else {
+            self.gp
+        };
+        let d = Decision::classify(g.to_f64(), self.bounds);
+        if self.cfg.restart && d.is_alarm() {
+            self.gp = zero;
+            self.gm = zero;
         }
+        d
     }
 
     fn reset(&mut self) {
         self.front.reset();
-        self.st = known_standardise(&self.cfg.reference);
         self.gp = T::zero();
         self.gm = T::zero();
     }
@@ -221,8 +208,7 @@ impl Default for CusumVarianceConfig {
 #[derive(Clone, Debug)]
 pub struct CusumVariance<T: Real> {
     cfg: CusumVarianceConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     bounds: Bounds,
     a: T,
     b: T,
@@ -247,7 +233,6 @@ impl<T: Real> CusumVariance<T> {
         let k = cfg.ratio;
         Ok(CusumVariance {
             front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
             bounds,
             a: T::lit(0.5 * (1.0 - 1.0 / k)),
             b: T::lit(0.5 * libm::log(k)),
@@ -274,30 +259,20 @@ impl<T: Real> ResidualTest<T> for CusumVariance<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                self.st = Standardise::new(s.mean(), s.sigma());
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                let r = self.st.apply(e);
-                self.g = (self.g + self.a * r * r - self.b).max(T::zero());
-                let d = Decision::classify(self.g.to_f64(), self.bounds);
-                if self.cfg.restart && d.is_alarm() {
-                    self.g = T::zero();
-                }
-                d
-            }
+        let r = match self.front.next(obs) {
+            Next::Residual { r, .. } => r,
+            Next::Return(d) => return d,
+        };
+        self.g = (self.g + self.a * r * r - self.b).max(T::zero());
+        let d = Decision::classify(self.g.to_f64(), self.bounds);
+        if self.cfg.restart && d.is_alarm() {
+            self.g = T::zero();
         }
+        d
     }
 
     fn reset(&mut self) {
         self.front.reset();
-        self.st = known_standardise(&self.cfg.reference);
         self.g = T::zero();
     }
 }

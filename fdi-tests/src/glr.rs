@@ -7,11 +7,10 @@ use alloc::vec::Vec;
 use fdi_traits::{Bounds, Decision, FdiError, Observation, Real, ResidualTest};
 
 use crate::common::{
-    Feed, Mode, NanPolicy, Reference, ResidualFront, ResidualInput, Standardise, Threshold,
-    check_nan, check_reference,
+    Mode, NanPolicy, Next, Reference, ResidualFront, ResidualInput, Threshold, check_nan,
+    check_reference,
 };
 use crate::cusum::sequential_bounds;
-use crate::window::known_standardise;
 
 /// The last M + 1 prefix sums Pⱼ = Σ_{i ≤ j} r(i), so that S_m(k) = P_k − P_{k−m} for every onset in
 /// one independent subtraction (no serial running sum in the scan). The sums are re-based (the newest
@@ -175,8 +174,7 @@ impl Default for GlrConfig {
 #[derive(Clone, Debug)]
 pub struct Glr<T: Real> {
     cfg: GlrConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     ring: PrefixRing<T>,
     bounds: Bounds,
 }
@@ -195,7 +193,6 @@ impl<T: Real> Glr<T> {
         check_nan(&cfg.nan)?;
         Ok(Glr {
             front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
             ring: PrefixRing::new(cfg.window),
             bounds,
             cfg,
@@ -220,30 +217,21 @@ impl<T: Real> ResidualTest<T> for Glr<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                self.st = Standardise::new(s.mean(), s.sigma());
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                self.ring.push(self.st.apply(e));
-                let g = self.ring.scan(self.cfg.mode == Mode::Upper);
-                let d = Decision::classify(g.to_f64(), self.bounds);
-                if self.cfg.restart && d.is_alarm() {
-                    self.ring.clear();
-                }
-                d
-            }
+        let r = match self.front.next(obs) {
+            Next::Residual { r, .. } => r,
+            Next::Return(d) => return d,
+        };
+        self.ring.push(r);
+        let g = self.ring.scan(self.cfg.mode == Mode::Upper);
+        let d = Decision::classify(g.to_f64(), self.bounds);
+        if self.cfg.restart && d.is_alarm() {
+            self.ring.clear();
         }
+        d
     }
 
     fn reset(&mut self) {
         self.front.reset();
-        self.st = known_standardise(&self.cfg.reference);
         self.ring.clear();
     }
 }

@@ -6,11 +6,10 @@ use alloc::format;
 use fdi_traits::{Bounds, Decision, FdiError, Observation, Real, ResidualTest};
 
 use crate::common::{
-    Feed, Mode, NanPolicy, Reference, ResidualFront, ResidualInput, Standardise, Threshold,
-    check_nan, check_reference,
+    Mode, NanPolicy, Next, Reference, ResidualFront, ResidualInput, Threshold, check_nan,
+    check_reference,
 };
 use crate::cusum::sequential_bounds;
-use crate::window::known_standardise;
 
 /// Configuration of [`PageHinkley`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -76,8 +75,7 @@ impl Default for PageHinkleyConfig {
 #[derive(Clone, Debug)]
 pub struct PageHinkley<T: Real> {
     cfg: PageHinkleyConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     bounds: Bounds,
     delta: T,
     count: u64,
@@ -103,7 +101,6 @@ impl<T: Real> PageHinkley<T> {
         check_nan(&cfg.nan)?;
         Ok(PageHinkley {
             front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
             bounds,
             delta: T::lit(cfg.delta),
             count: 0,
@@ -139,40 +136,30 @@ impl<T: Real> ResidualTest<T> for PageHinkley<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                self.st = Standardise::new(s.mean(), s.sigma());
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                let r = self.st.apply(e);
-                self.count += 1;
-                self.mean += (r - self.mean) / T::lit(self.count as f64);
-                let dev = r - self.mean;
-                let zero = T::zero();
-                self.up = (self.up + dev - self.delta).max(zero);
-                let g = if self.cfg.mode == Mode::TwoSided {
-                    self.down = (self.down - dev - self.delta).max(zero);
-                    self.up.max(self.down)
-                } else {
-                    self.up
-                };
-                let d = Decision::classify(g.to_f64(), self.bounds);
-                if self.cfg.restart && d.is_alarm() {
-                    self.restart();
-                }
-                d
-            }
+        let r = match self.front.next(obs) {
+            Next::Residual { r, .. } => r,
+            Next::Return(d) => return d,
+        };
+        self.count += 1;
+        self.mean += (r - self.mean) / T::lit(self.count as f64);
+        let dev = r - self.mean;
+        let zero = T::zero();
+        self.up = (self.up + dev - self.delta).max(zero);
+        let g = if self.cfg.mode == Mode::TwoSided {
+            self.down = (self.down - dev - self.delta).max(zero);
+            self.up.max(self.down)
+        } else {
+            self.up
+        };
+        let d = Decision::classify(g.to_f64(), self.bounds);
+        if self.cfg.restart && d.is_alarm() {
+            self.restart();
         }
+        d
     }
 
     fn reset(&mut self) {
         self.front.reset();
-        self.st = known_standardise(&self.cfg.reference);
         self.restart();
     }
 }

@@ -21,8 +21,8 @@
 use fdi_traits::{Bounds, Decision, FdiError, Observation, Real, ResidualTest};
 
 use crate::common::{
-    Feed, Mode, NanPolicy, RefStats, Reference, ResidualFront, ResidualInput, Standardise,
-    Threshold, check_alpha, check_nan, check_reference, check_threshold, check_window, sqrt64,
+    Mode, NanPolicy, Next, Reference, ResidualFront, ResidualInput, Scaling, Threshold,
+    check_alpha, check_nan, check_reference, check_threshold, check_window, sqrt64,
 };
 use crate::ring::WindowSums;
 
@@ -48,14 +48,6 @@ pub(crate) fn resolve_bounds(
     match check_threshold(threshold)? {
         Some(b) => Ok(b),
         None => nominal(),
-    }
-}
-
-/// Standardisation with a known reference: x = (ε − μ0)/σ0; unset until an estimated one completes.
-pub(crate) fn known_standardise<T: Real>(reference: &Reference) -> Standardise<T> {
-    match *reference {
-        Reference::Known { mean, sigma } => Standardise::new(mean, sigma),
-        Reference::Window { .. } => Standardise::unset(),
     }
 }
 
@@ -121,8 +113,7 @@ impl Default for ChiSquareConfig {
 #[derive(Clone, Debug)]
 pub struct ChiSquare<T: Real> {
     cfg: ChiSquareConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     win: WindowSums<T>,
     bounds: Bounds,
 }
@@ -151,8 +142,9 @@ impl<T: Real> ChiSquare<T> {
             Err(crate::common::nominal_unavailable())
         })?;
         Ok(ChiSquare {
-            front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
+            // μ0 = 0 with an estimated reference (SPEC 5: β = Σ (ε/σ̂0)²).
+            front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan)
+                .with_scaling(Scaling::ZeroMeanSigma),
             win: WindowSums::new(cfg.window),
             bounds,
             cfg,
@@ -177,31 +169,20 @@ impl<T: Real> ResidualTest<T> for ChiSquare<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                // μ0 = 0 with an estimated reference (SPEC 5: β = Σ (ε/σ̂0)²).
-                self.st = Standardise::new(0.0, s.sigma());
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                self.win.push(self.st.apply(e));
-                if !self.win.full() {
-                    return Decision::Warmup;
-                }
-                let beta = self.win.sum_sq().to_f64().max(0.0);
-                Decision::classify(beta, self.bounds)
-            }
+        match self.front.next(obs) {
+            Next::Residual { r, .. } => self.win.push(r),
+            Next::Return(d) => return d,
         }
+        if !self.win.full() {
+            return Decision::Warmup;
+        }
+        let beta = self.win.sum_sq().to_f64().max(0.0);
+        Decision::classify(beta, self.bounds)
     }
 
     fn reset(&mut self) {
         self.front.reset();
         self.win.clear();
-        self.st = known_standardise(&self.cfg.reference);
     }
 }
 
@@ -283,8 +264,7 @@ impl Default for FisherConfig {
 #[derive(Clone, Debug)]
 pub struct Fisher<T: Real> {
     cfg: FisherConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     win: WindowSums<T>,
     bounds: Bounds,
     inv_n: f64,
@@ -322,9 +302,14 @@ impl<T: Real> Fisher<T> {
             Err(crate::common::nominal_unavailable())
         })?;
         let n = cfg.window as f64;
+        let scaling = match cfg.form {
+            // Centring by μ̂0 only conditions the sums; the sample variance is shift-invariant.
+            FisherForm::Centred => Scaling::MeanSigma,
+            // s2² = Σε_ref²/N_ref: scale by its root.
+            FisherForm::MeanSquare => Scaling::RootMeanSquare,
+        };
         Ok(Fisher {
-            front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
+            front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan).with_scaling(scaling),
             win: WindowSums::new(cfg.window),
             bounds,
             inv_n: 1.0 / n,
@@ -342,19 +327,6 @@ impl<T: Real> Fisher<T> {
     pub fn config(&self) -> &FisherConfig {
         &self.cfg
     }
-
-    fn set_reference(&mut self, s: RefStats) {
-        self.st = match (self.cfg.form, s) {
-            // Centring by μ̂0 only conditions the sums; the sample variance is shift-invariant.
-            (FisherForm::Centred, _) => Standardise::new(s.mean(), s.sigma()),
-            (FisherForm::MeanSquare, RefStats::Known { mean, sigma }) => {
-                Standardise::new(mean, sigma)
-            }
-            (FisherForm::MeanSquare, RefStats::Estimated { mean_square, .. }) => {
-                Standardise::new(0.0, sqrt64(mean_square))
-            }
-        };
-    }
 }
 
 impl<T: Real> ResidualTest<T> for Fisher<T> {
@@ -367,37 +339,27 @@ impl<T: Real> ResidualTest<T> for Fisher<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                self.set_reference(s);
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                self.win.push(self.st.apply(e));
-                if !self.win.full() {
-                    return Decision::Warmup;
-                }
-                let s2 = self.win.sum_sq().to_f64();
-                let f = match self.cfg.form {
-                    FisherForm::Centred => {
-                        let s1 = self.win.sum().to_f64();
-                        ((s2 - s1 * s1 * self.inv_n) * self.inv_n1).max(0.0)
-                    }
-                    FisherForm::MeanSquare => (s2 * self.inv_n).max(0.0),
-                };
-                Decision::classify(f, self.bounds)
-            }
+        match self.front.next(obs) {
+            Next::Residual { r, .. } => self.win.push(r),
+            Next::Return(d) => return d,
         }
+        if !self.win.full() {
+            return Decision::Warmup;
+        }
+        let s2 = self.win.sum_sq().to_f64();
+        let f = match self.cfg.form {
+            FisherForm::Centred => {
+                let s1 = self.win.sum().to_f64();
+                ((s2 - s1 * s1 * self.inv_n) * self.inv_n1).max(0.0)
+            }
+            FisherForm::MeanSquare => (s2 * self.inv_n).max(0.0),
+        };
+        Decision::classify(f, self.bounds)
     }
 
     fn reset(&mut self) {
         self.front.reset();
         self.win.clear();
-        self.st = known_standardise(&self.cfg.reference);
     }
 }
 
@@ -463,8 +425,7 @@ impl Default for StudentConfig {
 #[derive(Clone, Debug)]
 pub struct Student<T: Real> {
     cfg: StudentConfig,
-    front: ResidualFront,
-    st: Standardise<T>,
+    front: ResidualFront<T>,
     win: WindowSums<T>,
     bounds: Bounds,
     inv_n: f64,
@@ -497,7 +458,6 @@ impl<T: Real> Student<T> {
         };
         Ok(Student {
             front: ResidualFront::new(cfg.reference, cfg.input, cfg.nan),
-            st: known_standardise(&cfg.reference),
             win: WindowSums::new(cfg.window),
             bounds,
             inv_n: 1.0 / n,
@@ -525,39 +485,29 @@ impl<T: Real> ResidualTest<T> for Student<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.feed(obs) {
-            Feed::Decided(d) => d,
-            Feed::ReferenceDone(s) => {
-                self.st = Standardise::new(s.mean(), s.sigma());
-                Decision::Warmup
-            }
-            Feed::Sample(e) => {
-                if !self.st.is_set() {
-                    return Decision::Invalid;
-                }
-                self.win.push(self.st.apply(e));
-                if !self.win.full() {
-                    return Decision::Warmup;
-                }
-                let s1 = self.win.sum().to_f64();
-                let s2 = self.win.sum_sq().to_f64();
-                let mean = s1 * self.inv_n;
-                let var = ((s2 - s1 * mean) * self.inv_n1).max(0.0);
-                let t = if var > 0.0 {
-                    mean * self.inv_c / sqrt64(var)
-                } else if mean == 0.0 {
-                    0.0
-                } else {
-                    mean * f64::INFINITY
-                };
-                Decision::classify(t, self.bounds)
-            }
+        match self.front.next(obs) {
+            Next::Residual { r, .. } => self.win.push(r),
+            Next::Return(d) => return d,
         }
+        if !self.win.full() {
+            return Decision::Warmup;
+        }
+        let s1 = self.win.sum().to_f64();
+        let s2 = self.win.sum_sq().to_f64();
+        let mean = s1 * self.inv_n;
+        let var = ((s2 - s1 * mean) * self.inv_n1).max(0.0);
+        let t = if var > 0.0 {
+            mean * self.inv_c / sqrt64(var)
+        } else if mean == 0.0 {
+            0.0
+        } else {
+            mean * f64::INFINITY
+        };
+        Decision::classify(t, self.bounds)
     }
 
     fn reset(&mut self) {
         self.front.reset();
         self.win.clear();
-        self.st = known_standardise(&self.cfg.reference);
     }
 }
