@@ -8,7 +8,8 @@
 //! | [`Form`], [`Delta`], [`Shift`], [`DirectForm`] | operator forms as zero-sized markers |
 //! | [`ParamAlloc`], [`PVec`], [`PMat`] | one bundled nalgebra bound for `Const`/`Dyn` parameter sizes |
 //! | [`Plant`] | the simulated system (f64 truth, slice I/O, object-safe) |
-//! | [`ModelStructure`] | signals → regression φ(k), y(k); θ → model and physical parameters |
+//! | [`ModelStructure`] | signals → regression φ(k), y(k); θ → model (and physical) parameters |
+//! | [`PhysicalMap`] | model → physical parameters (SPEC 6), supplied by the plant |
 //! | [`Estimator`] | recursive estimation of θ (RLS family) |
 //! | [`ResidualTest`] | statistical residual tests (object-safe, decisions are values) |
 //! | [`Regression`], [`Innovation`], [`Observation`], [`Decision`], [`NamedValues`] | signals between stages |
@@ -109,14 +110,14 @@ pub use residual_test::ResidualTest;
 pub use signal::{
     Bounds, Decision, GuardCounters, Innovation, NamedValues, Observation, Regression,
 };
-pub use structure::{ModelStructure, StructureInfo};
+pub use structure::{ModelStructure, PhysicalMap, StructureInfo};
 
 /// Everything a plug-in author usually needs, in one import.
 pub mod prelude {
     pub use crate::{
         Bounds, Decision, Delta, DirectForm, Estimator, FaultEvent, FaultKind, FaultSchedule,
         FaultShape, FdiError, Form, GuardCounters, Innovation, ModelStructure, NamedValues,
-        Observation, OperatorForm, PMat, PVec, ParamAlloc, Plant, Real, Regression, ResidualTest,
-        Shift, StructureInfo,
+        Observation, OperatorForm, PMat, PVec, ParamAlloc, PhysicalMap, Plant, Real, Regression,
+        ResidualTest, Shift, StructureInfo,
     };
 }

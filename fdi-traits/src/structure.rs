@@ -1,4 +1,11 @@
 //! Identification model structures: signals → (φ, y), and θ → model and physical parameters.
+//!
+//! A [`ModelStructure`] is plant-agnostic: it knows its regression and its model parameters. The map
+//! from model to physical parameters (SPEC 6) belongs to the plant the structure models and is a
+//! [`PhysicalMap`]; fdi-delta's `Mapped` combines the two into one structure.
+
+use alloc::boxed::Box;
+use alloc::sync::Arc;
 
 use nalgebra::{DefaultAllocator, Dim};
 
@@ -91,7 +98,8 @@ pub trait ModelStructure {
     }
 
     /// Writes the physical parameters (in `info().physical_names` order) into `out` (SPEC 6).
-    /// Default: unsupported.
+    /// Default: unsupported. Structures are plant-agnostic; a plant's [`PhysicalMap`] is attached
+    /// with fdi-delta's `Mapped`, which implements this method.
     fn physical(&self, theta: &PVec<Self::T, Self::Np>, out: &mut [f64]) -> Result<(), FdiError>
     where
         DefaultAllocator: ParamAlloc<Self::Np>,
@@ -125,3 +133,71 @@ pub trait ModelStructure {
         Ok(NamedValues { names, values })
     }
 }
+
+/// Model parameters → physical parameters (SPEC 6). Supplied by the plant a structure models.
+///
+/// The map reads a prefix of the structure's model parameters (so an appended `"offset"` parameter
+/// is ignored) and writes the physical ones. It must never return inf or NaN: a zero or non-finite
+/// denominator estimate is an [`FdiError::Numerical`], an `out` of the wrong length an
+/// [`FdiError::DimensionMismatch`]. Object-safe: `Arc<dyn PhysicalMap>` is a `PhysicalMap` too (as
+/// are `&P` and `Box<P>`).
+///
+/// # A minimal implementation
+/// A gain g = b0/a0 from the model parameters `a0, b0`:
+/// ```
+/// use fdi_traits::{FdiError, PhysicalMap};
+/// use std::sync::Arc;
+/// struct Gain;
+/// impl PhysicalMap for Gain {
+///     fn physical_names(&self) -> &'static [&'static str] { &["g"] }
+///     fn model_names(&self) -> &'static [&'static str] { &["a0", "b0"] }
+///     fn physical(&self, model: &[f64], out: &mut [f64]) -> Result<(), FdiError> {
+///         if out.len() != 1 {
+///             return Err(FdiError::DimensionMismatch { what: "gain output", expected: 1,
+///                                                      found: out.len() });
+///         }
+///         if !(model[0].is_finite() && model[0] != 0.0) {
+///             return Err(FdiError::numerical("gain map", format!("a0 = {} is unusable", model[0])));
+///         }
+///         out[0] = model[1] / model[0];
+///         Ok(())
+///     }
+/// }
+/// let mut out = [0.0];
+/// Gain.physical(&[2.0, 6.0, 0.5], &mut out).unwrap(); // a trailing "offset" is ignored
+/// assert_eq!(out, [3.0]);
+/// assert!(Gain.physical(&[0.0, 6.0], &mut out).is_err());
+/// let shared: Arc<dyn PhysicalMap> = Arc::new(Gain);
+/// assert_eq!(shared.physical_names(), ["g"]);
+/// ```
+pub trait PhysicalMap: Send + Sync {
+    /// Physical parameter names, in output order (e.g. `["R", "L0", "kz"]`).
+    fn physical_names(&self) -> &'static [&'static str];
+    /// The model parameter names the map reads, in order; must be a prefix of the structure's
+    /// `model_names` (so an appended "offset" parameter is ignored).
+    fn model_names(&self) -> &'static [&'static str];
+    /// Writes the physical parameters of the model parameters `model` (at least
+    /// `model_names().len()` values, structure order) into `out` (`physical_names().len()` values).
+    fn physical(&self, model: &[f64], out: &mut [f64]) -> Result<(), FdiError>;
+}
+
+macro_rules! forward_physical_map {
+    ($($ty:ty),*) => {$(
+        impl<P: PhysicalMap + ?Sized> PhysicalMap for $ty {
+            #[inline]
+            fn physical_names(&self) -> &'static [&'static str] {
+                (**self).physical_names()
+            }
+            #[inline]
+            fn model_names(&self) -> &'static [&'static str] {
+                (**self).model_names()
+            }
+            #[inline]
+            fn physical(&self, model: &[f64], out: &mut [f64]) -> Result<(), FdiError> {
+                (**self).physical(model, out)
+            }
+        }
+    )*};
+}
+
+forward_physical_map!(&P, Box<P>, Arc<P>);

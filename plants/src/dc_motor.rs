@@ -46,9 +46,11 @@
 
 use alloc::format;
 
-use fdi_delta::structure::{NoOffset, Offset, SecondOrder, SecondOrderConfig, SecondOrderState};
+use fdi_delta::structure::{
+    Mapped, NoOffset, Offset, SecondOrder, SecondOrderConfig, SecondOrderState,
+};
 use fdi_traits::{
-    FaultSchedule, FdiError, Form, ModelStructure, PVec, ParamAlloc, Real, Regression,
+    FaultSchedule, FdiError, Form, ModelStructure, PVec, ParamAlloc, PhysicalMap, Real, Regression,
     StructureInfo,
 };
 use nalgebra::{DMatrix, DefaultAllocator, Matrix2, Vector2};
@@ -374,6 +376,101 @@ pub fn dc_motor_physical_with(
         DcMotorRoot::MechanicalFaster => (small, big),
     };
     Ok([rl * l, l, bj * j])
+}
+
+/// The DC motor's physical map (module docs): model parameters `a0, a1, b0` of
+/// (δ² + a1δ + a0)ω = b0·v → `R, L, b`, with K and J known and the root choice `root`
+/// ([`dc_motor_physical_with`]).
+///
+/// ```
+/// use fdi_plants::dc_motor::{DcMotorMap, DcMotorParams, DcMotorRoot};
+/// use fdi_traits::PhysicalMap;
+/// let p = DcMotorParams::default();
+/// let map = DcMotorMap::new(p.k, p.j, DcMotorRoot::ElectricalFaster)?;
+/// let mut out = [0.0; 3];
+/// map.physical(&[p.a0(), p.a1(), p.b0()], &mut out)?;
+/// assert!((out[0] - p.r).abs() < 1e-12 * p.r && (out[1] - p.l).abs() < 1e-12 * p.l);
+/// assert_eq!(map.physical_names(), ["R", "L", "b"]);
+/// # Ok::<(), fdi_traits::FdiError>(())
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DcMotorMap {
+    /// Known torque constant K, N m/A.
+    pub k: f64,
+    /// Known inertia J, kg m².
+    pub j: f64,
+    /// Which root of the rate quadratic is R/L.
+    pub root: DcMotorRoot,
+}
+
+impl DcMotorMap {
+    /// Validates K and J (finite, > 0; fields `"k"`, `"j"`).
+    pub fn new(k: f64, j: f64, root: DcMotorRoot) -> Result<Self, FdiError> {
+        for (field, v) in [("k", k), ("j", j)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(FdiError::invalid(
+                    field,
+                    format!("must be finite and > 0, got {v}"),
+                ));
+            }
+        }
+        Ok(DcMotorMap { k, j, root })
+    }
+}
+
+static DC_MODEL: [&str; 3] = ["a0", "a1", "b0"];
+
+impl PhysicalMap for DcMotorMap {
+    fn physical_names(&self) -> &'static [&'static str] {
+        &DC_PHYS
+    }
+
+    fn model_names(&self) -> &'static [&'static str] {
+        &DC_MODEL
+    }
+
+    fn physical(&self, model: &[f64], out: &mut [f64]) -> Result<(), FdiError> {
+        if out.len() != 3 {
+            return Err(FdiError::DimensionMismatch {
+                what: "DC motor physical output (R, L, b)",
+                expected: 3,
+                found: out.len(),
+            });
+        }
+        if model.len() < 3 {
+            return Err(FdiError::DimensionMismatch {
+                what: "DC motor physical map input (a0, a1, b0)",
+                expected: 3,
+                found: model.len(),
+            });
+        }
+        let rlb = dc_motor_physical_with(model[0], model[1], model[2], self.k, self.j, self.root)?;
+        out.copy_from_slice(&rlb);
+        Ok(())
+    }
+}
+
+/// Builds the DC motor's identification model [`DcMotorModel`] from `cfg`: validates K and J
+/// ([`DcMotorMap::new`]) and the SVF's (dt, η) as `SecondOrder::new` does; named `dc_motor2`
+/// (`dc_motor2+offset`).
+pub fn dc_motor_model<T: Real, F: Form, O: Offset>(
+    cfg: DcMotorModelConfig,
+) -> Result<Mapped<SecondOrder<T, F, O>, DcMotorMap>, FdiError> {
+    let map = DcMotorMap::new(cfg.k, cfg.j, cfg.root)?;
+    let inner = SecondOrder::<T, F, O>::new(SecondOrderConfig {
+        eta: cfg.eta,
+        dt: cfg.dt,
+        tm: None,
+    })?;
+    Mapped::named(
+        inner,
+        map,
+        if O::ON {
+            "dc_motor2+offset"
+        } else {
+            "dc_motor2"
+        },
+    )
 }
 
 /// Configuration of a [`DcMotorModel`]: the SVF of the inner [`SecondOrder`] structure plus the known

@@ -71,16 +71,20 @@ pub mod integrate;
 pub mod lti;
 mod measurement;
 pub mod mlv;
+pub mod models;
 pub mod open_loop;
 pub mod plant;
 
 pub use closed_loop::{ClosedLoop, ClosedLoopConfig};
 pub use controller::{ClosedLoopLinear, PidConfig, PidController, ReferenceController};
 pub use dc_motor::{
-    DC_MOTOR_FAULT_PARAMETERS, DcMotor, DcMotorConfig, DcMotorModel, DcMotorModelConfig,
-    DcMotorParams, DcMotorRoot, dc_motor_physical,
+    DC_MOTOR_FAULT_PARAMETERS, DcMotor, DcMotorConfig, DcMotorMap, DcMotorModel,
+    DcMotorModelConfig, DcMotorParams, DcMotorRoot, dc_motor_model, dc_motor_physical,
 };
 pub use mlv::{MLV_FAULT_PARAMETERS, Mlv, MlvConfig, MlvParams, MlvVariant};
+pub use models::{
+    MlvFull3Map, MlvFull3Model, MlvPaper2Map, MlvPaper2Model, mlv_full3_model, mlv_paper2_model,
+};
 pub use open_loop::{OpenLoop, OpenLoopConfig};
 pub use plant::{LinearModel, PhysicalPlant};
 

@@ -32,10 +32,12 @@
 //! [`shift_p0_factor`].
 
 mod full3;
+mod mapped;
 mod paper2;
 mod second_order;
 
 pub use full3::{Full3, Full3Config, Full3State};
+pub use mapped::Mapped;
 pub use paper2::{Paper2, Paper2Config};
 pub use second_order::{SecondOrder, SecondOrderConfig, SecondOrderState};
 
