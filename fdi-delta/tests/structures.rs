@@ -1,6 +1,7 @@
 //! Model structures (SPEC 3.2–3.5, 6): forms agree, exact regressions on exact δ-model data, batch
 //! least squares recovers the δ-model (exactly) and the continuous model (with the O(dt) structural
-//! bias of SPEC 1), validation branches, physical maps, P(0).
+//! bias of SPEC 1), validation branches, the `Mapped` combinator, P(0). The plants' physical maps
+//! (SPEC 6) are tested in fdi-plants (`plants/tests/physical_maps.rs`).
 
 #![allow(non_snake_case)]
 
@@ -8,10 +9,41 @@ use fdi_delta::structure::*;
 use fdi_delta::zoh::Zoh;
 use fdi_traits::testing::structure::check_forms_agree;
 use fdi_traits::testing::tolerance;
-use fdi_traits::{Delta, DirectForm, FdiError, ModelStructure, PVec, ParamAlloc, Real, Shift};
+use fdi_traits::{
+    Delta, DirectForm, FdiError, ModelStructure, PVec, ParamAlloc, PhysicalMap, Real, Shift,
+};
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Vector3, Vector4};
 
 const N_AGREE: u64 = 3000;
+
+/// `paper2` (SPEC 3.2): the second-order structure with the known prefilter 1/(δ + 1/Tm),
+/// Tm = L0/R of the MLV.
+fn paper2() -> SecondOrderConfig {
+    SecondOrderConfig {
+        tm: Some(0.033 / 7.0),
+        ..Default::default()
+    }
+}
+
+/// A toy physical map reading `a0, a1`: the undamped natural frequency √a0 and a1.
+#[derive(Clone, Debug, PartialEq)]
+struct Toy;
+impl PhysicalMap for Toy {
+    fn physical_names(&self) -> &'static [&'static str] {
+        &["wn", "a1"]
+    }
+    fn model_names(&self) -> &'static [&'static str] {
+        &["a0", "a1"]
+    }
+    fn physical(&self, m: &[f64], out: &mut [f64]) -> Result<(), FdiError> {
+        if m[0].is_nan() || m[0] < 0.0 {
+            return Err(FdiError::numerical("toy map", format!("a0 = {}", m[0])));
+        }
+        out[0] = m[0].sqrt();
+        out[1] = m[1];
+        Ok(())
+    }
+}
 
 #[test]
 fn forms_agree_for_every_structure() {
@@ -20,7 +52,7 @@ fn forms_agree_for_every_structure() {
         tm: Some(0.005),
         ..so
     };
-    let p2 = Paper2Config::default();
+    let p2 = paper2();
     let f3 = Full3Config::default();
     macro_rules! agree {
         ($ty:ident, $cfg:expr, $o:ty) => {{
@@ -35,8 +67,8 @@ fn forms_agree_for_every_structure() {
     agree!(SecondOrder, so, NoOffset);
     agree!(SecondOrder, sop, NoOffset);
     agree!(SecondOrder, sop, WithOffset);
-    agree!(Paper2, p2, NoOffset);
-    agree!(Paper2, p2, WithOffset);
+    agree!(SecondOrder, p2, NoOffset);
+    agree!(SecondOrder, p2, WithOffset);
     agree!(Full3, f3, NoOffset);
     agree!(Full3, f3, WithOffset);
 }
@@ -45,7 +77,7 @@ fn forms_agree_for_every_structure() {
 #[test]
 fn per_sample_order_by_hand() {
     let dt = 1e-4;
-    let p = Paper2::<f64, Delta>::new(Paper2Config::default()).unwrap();
+    let p = SecondOrder::<f64, Delta>::new(paper2()).unwrap();
     let mut st = p.init_state();
     let e1 = 600.0;
     let r0 = p.regress(&mut st, 0, 1.0, 1.0); // impulse in both u and y at k = 0
@@ -350,17 +382,21 @@ fn validation_branches() {
         un.starts_with("unstable:input prefilter") && un.contains("dt < 0.8000 ms"),
         "{un}"
     );
-    let p = Paper2Config::default();
-    type P = Paper2<f32, Shift>;
-    assert_eq!(field(P::new(Paper2Config { ki: 0.0, ..p })), "ki");
-    assert_eq!(field(P::new(Paper2Config { m: -1.0, ..p })), "m");
-    assert_eq!(field(P::new(Paper2Config { tm: -1.0, ..p })), "tm");
-    assert_eq!(field(P::new(Paper2Config { dt: -1.0, ..p })), "dt");
-    assert!(field(P::new(Paper2Config { eta: 3e4, ..p })).starts_with("unstable:state-variable"));
+    let p = paper2();
+    type P = SecondOrder<f32, Shift>;
+    assert_eq!(
+        field(P::new(SecondOrderConfig {
+            tm: Some(-1.0),
+            ..p
+        })),
+        "tm"
+    );
+    assert_eq!(field(P::new(SecondOrderConfig { dt: -1.0, ..p })), "dt");
+    assert!(
+        field(P::new(SecondOrderConfig { eta: 3e4, ..p })).starts_with("unstable:state-variable")
+    );
     let f = Full3Config::default();
     type F3 = Full3<f64, DirectForm, WithOffset>;
-    assert_eq!(field(F3::new(Full3Config { ki: f64::NAN, ..f })), "ki");
-    assert_eq!(field(F3::new(Full3Config { m: 0.0, ..f })), "m");
     assert_eq!(field(F3::new(Full3Config { eta: 0.0, ..f })), "eta");
     assert_eq!(
         field(F3::new(Full3Config {
@@ -369,77 +405,138 @@ fn validation_branches() {
         })),
         "dt"
     );
-    // Defaults (SPEC 7, 2.1)
-    assert_eq!((p.eta, p.dt, p.ki, p.m), (300.0, 1e-4, 44.0, 3.0));
-    assert!((p.tm - 0.033 / 7.0).abs() < 1e-18);
-    assert_eq!(so.tm, None);
+    // Defaults (SPEC 7)
+    assert_eq!((so.eta, so.dt, so.tm), (300.0, 1e-4, None));
+    assert_eq!((f.eta, f.dt), (300.0, 1e-4));
+    assert_eq!((DEFAULT_ETA, DEFAULT_DT), (300.0, 1e-4));
 }
 
 #[test]
-fn physical_maps_refuse_undefined_values() {
-    let p = Paper2::<f64, Delta>::new(Paper2Config::default()).unwrap();
+fn structures_have_no_physical_map() {
     let mut out = [0.0; 3];
-    // â1 = e1 − θ0 = 0
-    let e = p
-        .physical(&Vector3::new(600.0, 1.0, -400.0), &mut out)
-        .unwrap_err();
+    let s = SecondOrder::<f64, Delta>::new(paper2()).unwrap();
+    assert!(s.info().physical_names.is_empty());
+    let e = s.physical(&Vector3::zeros(), &mut out).unwrap_err();
     assert!(
-        matches!(e, FdiError::Numerical { ref reason, .. } if reason.contains("â1")),
+        matches!(e, FdiError::Unsupported { ref reason, .. } if reason.contains("second_order")),
         "{e}"
     );
-    // b̂0 = 0
-    let e = p
-        .physical(&Vector3::new(500.0, 1.0, 0.0), &mut out)
-        .unwrap_err();
-    assert!(
-        matches!(e, FdiError::Numerical { ref reason, .. } if reason.contains("b̂0")),
-        "{e}"
-    );
-    assert!(
-        p.physical(&Vector3::new(f64::NAN, 1.0, 1.0), &mut out)
-            .is_err()
-    );
+    let f = Full3::<f32, Shift, WithOffset>::new(Full3Config::default()).unwrap();
+    assert!(f.info().physical_names.is_empty());
     assert!(matches!(
-        p.physical(&Vector3::new(500.0, 1.0, 1.0), &mut [0.0; 2]),
-        Err(FdiError::DimensionMismatch { .. })
-    ));
-    let f = Full3::<f64, Delta>::new(Full3Config::default()).unwrap();
-    let e = f
-        .physical(&Vector4::new(1.0, 1.0, 1.0, 0.0), &mut out)
-        .unwrap_err();
-    assert!(
-        matches!(e, FdiError::Numerical { ref reason, .. } if reason.contains("d̂0")),
-        "{e}"
-    );
-    // k̂z = k_i²/L̂0 − m ĉ1 = 0 exactly: k_i = 3, m = 1, d̂0 = −3 → L̂0 = 1, ĉ1 = 9.
-    let f = Full3::<f64, Delta>::new(Full3Config {
-        ki: 3.0,
-        m: 1.0,
-        ..Default::default()
-    })
-    .unwrap();
-    let e = f
-        .physical(&Vector4::new(1.0, 270_000.0 - 9.0, 1.0, -3.0), &mut out)
-        .unwrap_err();
-    assert!(
-        matches!(e, FdiError::Numerical { ref reason, .. } if reason.contains("k̂z")),
-        "{e}"
-    );
-    // SecondOrder has no physical map.
-    let s = SecondOrder::<f64, Delta>::new(SecondOrderConfig::default()).unwrap();
-    assert!(matches!(
-        s.physical(&Vector3::zeros(), &mut out),
+        f.physical(&nalgebra::Vector5::zeros(), &mut out),
         Err(FdiError::Unsupported { .. })
     ));
 }
 
 #[test]
+fn mapped_delegates_and_maps() {
+    let inner = SecondOrder::<f64, Shift, WithOffset>::new(paper2()).unwrap();
+    let m = Mapped::new(inner.clone(), Toy).unwrap();
+    // info: the inner's with the map's physical names
+    let mut want = inner.info().clone();
+    want.physical_names = &["wn", "a1"];
+    assert_eq!(m.info(), &want);
+    assert_eq!(m.info().name, "second_order+offset");
+    assert_eq!(
+        Mapped::named(inner.clone(), Toy, "toy2")
+            .unwrap()
+            .info()
+            .name,
+        "toy2"
+    );
+    assert_eq!(m.inner(), &inner);
+    assert_eq!(m.map(), &Toy);
+    // the per-sample path is the inner's, bit for bit
+    let (mut a, mut b) = (inner.init_state(), m.init_state());
+    for k in 0..300u64 {
+        let u = if (k / 11) % 2 == 0 { 1.0 } else { -0.5 };
+        let y = 1e-5 * (0.02 * k as f64).sin();
+        let (ra, rb) = (inner.regress(&mut a, k, u, y), m.regress(&mut b, k, u, y));
+        assert_eq!((ra.k, ra.phi, ra.y), (rb.k, rb.phi, rb.y));
+    }
+    assert_eq!(a, b);
+    // θ = [e1 − a1, e0 − a0, b0, offset]: a1 = 100, a0 = 4e4; the offset is not read
+    let theta = Vector4::new(500.0, 50_000.0, 3.0, 1e9);
+    assert_eq!(m.model_named(&theta), inner.model_named(&theta));
+    let phys = m.physical_named(&theta).unwrap();
+    assert_eq!(phys.names, ["wn", "a1"]);
+    assert_eq!(phys.values, [200.0, 100.0]);
+    // the map's errors come through unchanged
+    let e = m
+        .physical(&Vector4::new(500.0, 1e6, 3.0, 0.0), &mut [0.0; 2])
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            FdiError::Numerical {
+                what: "toy map",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    // Debug names the map's parameters without needing P: Debug
+    let d = format!("{m:?}");
+    assert!(d.contains("Mapped") && d.contains("\"wn\""), "{d}");
+    // as a trait object behind Arc
+    let shared: std::sync::Arc<dyn PhysicalMap> = std::sync::Arc::new(Toy);
+    let full = Full3::<f64, Delta>::new(Full3Config::default()).unwrap();
+    let e = Mapped::new(full, shared.clone()).unwrap_err();
+    assert!(
+        matches!(e, FdiError::InvalidConfig { field: "physical map", ref reason }
+            if reason.contains("full3") && reason.contains("\"c0\"")),
+        "{e}"
+    );
+    let m2 = Mapped::new(inner, &*shared).unwrap();
+    assert_eq!(m2.physical_named(&theta).unwrap(), phys);
+}
+
+/// A map that reads more model parameters than the structure has, or other ones, is refused.
+#[test]
+fn mapped_refuses_a_map_that_does_not_fit() {
+    struct Reads(&'static [&'static str]);
+    impl PhysicalMap for Reads {
+        fn physical_names(&self) -> &'static [&'static str] {
+            &["x"]
+        }
+        fn model_names(&self) -> &'static [&'static str] {
+            self.0
+        }
+        fn physical(&self, _: &[f64], _: &mut [f64]) -> Result<(), FdiError> {
+            Ok(())
+        }
+    }
+    let s = SecondOrder::<f64, Delta>::new(SecondOrderConfig::default()).unwrap();
+    for names in [
+        &["a0", "a1", "b0", "offset"][..],
+        &["a1", "a0"][..],
+        &["b0"][..],
+    ] {
+        let e = Mapped::new(s.clone(), Reads(names)).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                FdiError::InvalidConfig {
+                    field: "physical map",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+    // an empty prefix and the full list fit
+    assert!(Mapped::new(s.clone(), Reads(&[])).is_ok());
+    assert!(Mapped::new(s, Reads(&["a0", "a1", "b0"])).is_ok());
+}
+
+#[test]
 fn names_and_offset_dimensions() {
-    let p = Paper2::<f64, Delta, WithOffset>::new(Paper2Config::default()).unwrap();
+    let p = SecondOrder::<f64, Delta, WithOffset>::new(paper2()).unwrap();
     assert_eq!(p.info().theta_names, &["e1-a1", "e0-a0", "b0", "offset"]);
     assert_eq!(p.info().model_names, &["a0", "a1", "b0", "offset"]);
-    assert_eq!(p.info().physical_names, &["R", "L0", "kz"]);
-    assert_eq!(p.info().name, "paper2+offset");
+    assert!(p.info().physical_names.is_empty());
+    assert_eq!(p.info().name, "second_order+offset");
     let f = Full3::<f32, Shift, WithOffset>::new(Full3Config::default()).unwrap();
     assert_eq!(f.info().model_names, &["c0", "c1", "c2", "d0", "offset"]);
     let r = f.regress(&mut f.init_state(), 0, 1.0, 1.0);
@@ -451,15 +548,12 @@ fn names_and_offset_dimensions() {
         last = f.regress(&mut st, k, 0.0, 0.0).phi[4];
     }
     assert!((last as f64 - 1e-12).abs() < 1e-18, "{last}");
-    // physical map ignores the offset
-    let theta = Vector4::new(600.0 - 92.19, 90_000.0 + 19_333.3, -444.4, 123.0);
-    assert!(p.physical_named(&theta).is_ok());
 }
 
 #[test]
 fn p0_diagonal_by_hand() {
     let s = P0Scaling::default();
-    let p = Paper2::<f64, Delta, WithOffset>::new(Paper2Config::default()).unwrap();
+    let p = SecondOrder::<f64, Delta, WithOffset>::new(paper2()).unwrap();
     let d = p.p0_diagonal(&s).unwrap();
     let tm: f64 = 0.033 / 7.0;
     let want = [
@@ -491,16 +585,18 @@ fn p0_diagonal_by_hand() {
 #[test]
 fn structures_are_send_and_sync() {
     fn check<T: Send + Sync>() {}
-    check::<Paper2<f32, Delta, WithOffset>>();
+    check::<SecondOrder<f32, Delta, WithOffset>>();
     check::<Full3<f64, DirectForm>>();
     check::<SecondOrder<f64, Shift>>();
-    check::<<Paper2<f64, Delta> as ModelStructure>::State>();
+    check::<Mapped<SecondOrder<f32, Delta>, Toy>>();
+    check::<Mapped<Full3<f64, Shift>, std::sync::Arc<dyn PhysicalMap>>>();
+    check::<<SecondOrder<f64, Delta> as ModelStructure>::State>();
     check::<<Full3<f32, Delta> as ModelStructure>::State>();
 }
 
 #[test]
 fn non_finite_samples_never_enter_the_filters() {
-    let p = Paper2::<f64, Delta, WithOffset>::new(Paper2Config::default()).unwrap();
+    let p = SecondOrder::<f64, Delta, WithOffset>::new(paper2()).unwrap();
     let f = Full3::<f32, Shift>::new(Full3Config::default()).unwrap();
     let mut sp = p.init_state();
     let mut sf = f.init_state();

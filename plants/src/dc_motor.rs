@@ -29,12 +29,13 @@
 //!
 //! # Physical map (the inverse problem)
 //! A 2nd-order δ model structure estimates a0, a1, b0. With K and J known (name-plate data), L, R, b
-//! follow ([`dc_motor_physical`]): L = K/(J b0); the two rates x = b/J and y = R/L satisfy
-//! x + y = a1 and x·y = a0 − K²/(LJ) = a0 − K b0, so they are the roots of
-//! t² − a1 t + (a0 − K b0) = 0. The quadratic does not say which root is which: the **physical root**
-//! is chosen by [`DcMotorRoot`] — by default the electrical rate is the faster one, R/L ≥ b/J (the
-//! armature time constant L/R is far below the mechanical one J/b in ordinary motors, as in
-//! [`DcMotorParams::default`]: R/L = 400 s⁻¹, b/J = 1 s⁻¹).
+//! follow ([`dc_motor_physical`]; as the plant's [`PhysicalMap`]: [`DcMotorMap`], which
+//! [`dc_motor_model`] attaches to the structure to make [`DcMotorModel`]): L = K/(J b0); the two
+//! rates x = b/J and y = R/L satisfy x + y = a1 and x·y = a0 − K²/(LJ) = a0 − K b0, so they are the
+//! roots of t² − a1 t + (a0 − K b0) = 0. The quadratic does not say which root is which: the
+//! **physical root** is chosen by [`DcMotorRoot`] — by default the electrical rate is the faster
+//! one, R/L ≥ b/J (the armature time constant L/R is far below the mechanical one J/b in ordinary
+//! motors, as in [`DcMotorParams::default`]: R/L = 400 s⁻¹, b/J = 1 s⁻¹).
 //!
 //! ```
 //! use fdi_plants::dc_motor::{dc_motor_physical, DcMotorParams};
@@ -46,14 +47,9 @@
 
 use alloc::format;
 
-use fdi_delta::structure::{
-    Mapped, NoOffset, Offset, SecondOrder, SecondOrderConfig, SecondOrderState,
-};
-use fdi_traits::{
-    FaultSchedule, FdiError, Form, ModelStructure, PVec, ParamAlloc, PhysicalMap, Real, Regression,
-    StructureInfo,
-};
-use nalgebra::{DMatrix, DefaultAllocator, Matrix2, Vector2};
+use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderConfig};
+use fdi_traits::{FaultSchedule, FdiError, Form, PhysicalMap, Real};
+use nalgebra::{DMatrix, Matrix2, Vector2};
 
 use crate::faults::ParameterFaults;
 use crate::lti::DiscreteLti;
@@ -378,6 +374,68 @@ pub fn dc_motor_physical_with(
     Ok([rl * l, l, bj * j])
 }
 
+/// Configuration of a [`DcMotorModel`]: the SVF of the inner [`SecondOrder`] structure plus the known
+/// constants of the physical map. `Default`: η = 300 s⁻¹, dt = 0.1 ms, the default motor's K and J,
+/// electrical root faster.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
+pub struct DcMotorModelConfig {
+    /// SVF rate η of E(δ) = (δ + η)², s⁻¹ (finite, > 0, η·dt < 2).
+    pub eta: f64,
+    /// Sampling period, s.
+    pub dt: f64,
+    /// Known torque constant K, N m/A.
+    pub k: f64,
+    /// Known inertia J, kg m².
+    pub j: f64,
+    /// Which root of the rate quadratic is R/L.
+    pub root: DcMotorRoot,
+}
+
+impl Default for DcMotorModelConfig {
+    fn default() -> Self {
+        let p = DcMotorParams::default();
+        DcMotorModelConfig {
+            eta: 300.0,
+            dt: 1e-4,
+            k: p.k,
+            j: p.j,
+            root: DcMotorRoot::default(),
+        }
+    }
+}
+
+static DC_PHYS: [&str; 3] = ["R", "L", "b"];
+
+/// The identification structure for the DC motor: fdi-delta's [`SecondOrder`]
+/// (δ² + a1δ + a0)ω = b0·v (no input prefilter; θ = [e1 − a1, e0 − a0, b0], model names
+/// `a0, a1, b0`) with the physical map [`DcMotorMap`] to `R, L, b`, combined by fdi-delta's
+/// [`Mapped`]. Build it with [`dc_motor_model`]; the inner structure is [`Mapped::inner`] (for
+/// its `p0_diagonal`).
+///
+/// The δ-model coefficients estimate the continuous a0, a1, b0 with an O(dt) bias (SPEC 1: the ZOH
+/// sampling zero b1·δ is not in the structure), so R̂, L̂, b̂ carry it too; fault *sizes* are ratios
+/// to the fault-free reference estimate, which cancels most of it (SPEC 6).
+///
+/// ```
+/// use fdi_plants::dc_motor::{dc_motor_model, DcMotorModel, DcMotorModelConfig, DcMotorParams};
+/// use fdi_traits::{Delta, ModelStructure};
+/// use nalgebra::Vector3;
+/// let m: DcMotorModel<f64, Delta> = dc_motor_model(DcMotorModelConfig::default()).unwrap();
+/// assert_eq!(m.info().name, "dc_motor2");
+/// let p = DcMotorParams::default();
+/// // θ = [e1 − a1, e0 − a0, b0] with E = (δ + 300)²: e1 = 600, e0 = 90000.
+/// let theta = Vector3::new(600.0 - p.a1(), 90000.0 - p.a0(), p.b0());
+/// let phys = m.physical_named(&theta).unwrap();
+/// assert!((phys.get("R").unwrap() - 2.0).abs() < 1e-9);
+/// assert!((phys.get("L").unwrap() - 5e-3).abs() < 1e-12);
+/// ```
+pub type DcMotorModel<T, F, O = NoOffset> = Mapped<SecondOrder<T, F, O>, DcMotorMap>;
+
 /// The DC motor's physical map (module docs): model parameters `a0, a1, b0` of
 /// (δ² + a1δ + a0)ω = b0·v → `R, L, b`, with K and J known and the root choice `root`
 /// ([`dc_motor_physical_with`]).
@@ -455,7 +513,7 @@ impl PhysicalMap for DcMotorMap {
 /// (`dc_motor2+offset`).
 pub fn dc_motor_model<T: Real, F: Form, O: Offset>(
     cfg: DcMotorModelConfig,
-) -> Result<Mapped<SecondOrder<T, F, O>, DcMotorMap>, FdiError> {
+) -> Result<DcMotorModel<T, F, O>, FdiError> {
     let map = DcMotorMap::new(cfg.k, cfg.j, cfg.root)?;
     let inner = SecondOrder::<T, F, O>::new(SecondOrderConfig {
         eta: cfg.eta,
@@ -471,158 +529,4 @@ pub fn dc_motor_model<T: Real, F: Form, O: Offset>(
             "dc_motor2"
         },
     )
-}
-
-/// Configuration of a [`DcMotorModel`]: the SVF of the inner [`SecondOrder`] structure plus the known
-/// constants of the physical map. `Default`: η = 300 s⁻¹, dt = 0.1 ms, the default motor's K and J,
-/// electrical root faster.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
-    serde(default, deny_unknown_fields)
-)]
-pub struct DcMotorModelConfig {
-    /// SVF rate η of E(δ) = (δ + η)², s⁻¹ (finite, > 0, η·dt < 2).
-    pub eta: f64,
-    /// Sampling period, s.
-    pub dt: f64,
-    /// Known torque constant K, N m/A.
-    pub k: f64,
-    /// Known inertia J, kg m².
-    pub j: f64,
-    /// Which root of the rate quadratic is R/L.
-    pub root: DcMotorRoot,
-}
-
-impl Default for DcMotorModelConfig {
-    fn default() -> Self {
-        let p = DcMotorParams::default();
-        DcMotorModelConfig {
-            eta: 300.0,
-            dt: 1e-4,
-            k: p.k,
-            j: p.j,
-            root: DcMotorRoot::default(),
-        }
-    }
-}
-
-static DC_PHYS: [&str; 3] = ["R", "L", "b"];
-
-/// The identification structure for the DC motor: fdi-delta's
-/// [`SecondOrder`] (δ² + a1δ + a0)ω = b0·v (no input prefilter; θ = [e1 − a1, e0 − a0, b0],
-/// model names `a0, a1, b0`), plus the physical map to `R, L, b` ([`dc_motor_physical_with`]).
-///
-/// The δ-model coefficients estimate the continuous a0, a1, b0 with an O(dt) bias (SPEC 1: the ZOH
-/// sampling zero b1·δ is not in the structure), so R̂, L̂, b̂ carry it too; fault *sizes* are ratios
-/// to the fault-free reference estimate, which cancels most of it (SPEC 6).
-///
-/// ```
-/// use fdi_plants::dc_motor::{DcMotorModel, DcMotorModelConfig, DcMotorParams};
-/// use fdi_traits::{Delta, ModelStructure};
-/// use nalgebra::Vector3;
-/// let m = DcMotorModel::<f64, Delta>::new(DcMotorModelConfig::default()).unwrap();
-/// let p = DcMotorParams::default();
-/// // θ = [e1 − a1, e0 − a0, b0] with E = (δ + 300)²: e1 = 600, e0 = 90000.
-/// let theta = Vector3::new(600.0 - p.a1(), 90000.0 - p.a0(), p.b0());
-/// let phys = m.physical_named(&theta).unwrap();
-/// assert!((phys.get("R").unwrap() - 2.0).abs() < 1e-9);
-/// assert!((phys.get("L").unwrap() - 5e-3).abs() < 1e-12);
-/// ```
-#[derive(Clone, Debug, PartialEq)]
-pub struct DcMotorModel<T, F, O = NoOffset> {
-    cfg: DcMotorModelConfig,
-    inner: SecondOrder<T, F, O>,
-    info: StructureInfo,
-}
-
-impl<T: Real, F: Form, O: Offset> DcMotorModel<T, F, O> {
-    /// Validates the configuration: the SVF's (dt, η) as [`SecondOrder::new`] does, K and J finite
-    /// and > 0.
-    pub fn new(cfg: DcMotorModelConfig) -> Result<Self, FdiError> {
-        for (field, v) in [("k", cfg.k), ("j", cfg.j)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(FdiError::invalid(
-                    field,
-                    format!("must be finite and > 0, got {v}"),
-                ));
-            }
-        }
-        let inner = SecondOrder::<T, F, O>::new(SecondOrderConfig {
-            eta: cfg.eta,
-            dt: cfg.dt,
-            tm: None,
-        })?;
-        let mut info = inner.info().clone();
-        info.name = if O::ON {
-            "dc_motor2+offset"
-        } else {
-            "dc_motor2"
-        };
-        info.physical_names = &DC_PHYS;
-        Ok(DcMotorModel { cfg, inner, info })
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &DcMotorModelConfig {
-        &self.cfg
-    }
-
-    /// The wrapped second-order structure.
-    pub fn second_order(&self) -> &SecondOrder<T, F, O> {
-        &self.inner
-    }
-}
-
-impl<T: Real, F: Form, O: Offset> ModelStructure for DcMotorModel<T, F, O> {
-    type T = T;
-    type Np = O::Np3;
-    type State = SecondOrderState<T>;
-
-    fn info(&self) -> &StructureInfo {
-        &self.info
-    }
-
-    fn n_params(&self) -> O::Np3 {
-        self.inner.n_params()
-    }
-
-    fn init_state(&self) -> SecondOrderState<T> {
-        self.inner.init_state()
-    }
-
-    #[inline]
-    fn regress(&self, st: &mut SecondOrderState<T>, k: u64, u: T, y: T) -> Regression<T, O::Np3>
-    where
-        DefaultAllocator: ParamAlloc<O::Np3>,
-    {
-        self.inner.regress(st, k, u, y)
-    }
-
-    fn model_parameters(&self, theta: &PVec<T, O::Np3>, out: &mut [f64])
-    where
-        DefaultAllocator: ParamAlloc<O::Np3>,
-    {
-        self.inner.model_parameters(theta, out)
-    }
-
-    fn physical(&self, theta: &PVec<T, O::Np3>, out: &mut [f64]) -> Result<(), FdiError>
-    where
-        DefaultAllocator: ParamAlloc<O::Np3>,
-    {
-        if out.len() != 3 {
-            return Err(FdiError::DimensionMismatch {
-                what: "DC motor physical output (R, L, b)",
-                expected: 3,
-                found: out.len(),
-            });
-        }
-        let mut m = [0.0; 4];
-        self.inner.model_parameters(theta, &mut m);
-        let [a0, a1, b0, _] = m;
-        let rlb = dc_motor_physical_with(a0, a1, b0, self.cfg.k, self.cfg.j, self.cfg.root)?;
-        out.copy_from_slice(&rlb);
-        Ok(())
-    }
 }

@@ -5,7 +5,8 @@
 //! | item | what |
 //! |---|---|
 //! | [`Mlv`] ([`MlvConfig`], [`MlvParams`], [`MlvVariant`]) | the magnetic levitation vehicle of the seed paper: `Paper` (eq. 28), `Linearised` (eqs. 22–26), `Nonlinear` (eqs. 19–21 with SPEC 2.1's consistent constants) |
-//! | [`DcMotor`] ([`DcMotorConfig`]), [`DcMotorModel`] | a second, open-loop-stable plant; its identification structure (fdi-delta's `SecondOrder` + the physical map to R, L, b) |
+//! | [`MlvPaper2Map`], [`MlvFull3Map`] ([`models`]) | the MLV's physical maps (SPEC 6) for fdi-delta's plant-agnostic `SecondOrder` (with tm = L0/R: `paper2`) and `Full3`; [`MlvPaper2Model`], [`MlvFull3Model`] and their constructors combine structure and map with `Mapped` |
+//! | [`DcMotor`] ([`DcMotorConfig`]), [`DcMotorMap`], [`DcMotorModel`] | a second, open-loop-stable plant; its physical map to R, L, b and its identification model `Mapped<SecondOrder, DcMotorMap>` ([`dc_motor_model`]) |
 //! | [`PhysicalPlant`] | the bare physics: output / advance split, faults, linearisation |
 //! | [`ClosedLoop`] ([`ClosedLoopConfig`]) | plant + SPEC 2.3's reference controller + measurement path: an [`fdi_traits::Plant`] with input `[w, …]` and outputs `[y_meas, Δv, Δi, Δz]` |
 //! | [`OpenLoop`] ([`OpenLoopConfig`]) | plant + measurement path, refusing unstable plants unless allowed |
@@ -28,6 +29,9 @@
 //! `Paper` 24–30 ns, `Linearised` 22 ns, `Nonlinear` (RK4, 4 sub-steps) 210–250 ns. No per-sample heap
 //! allocation: state, Φ and Γ are fixed-size nalgebra matrices; the ZOH is recomputed (allocating) only
 //! when the fault factors change.
+//!
+//! Each plant brings the [`PhysicalMap`](fdi_traits::PhysicalMap) that turns a structure's model
+//! parameters into its physical ones; the structures themselves (fdi-delta) know no plant.
 //!
 //! Feature `serde`: serde derives on every config (unknown keys are errors). Adding a plant:
 //! `docs/adding-a-plant.md` (its code runs as doctests of this crate).

@@ -14,11 +14,11 @@
 //! `full3` recovery holds for all three MLV variants (SPEC 6).
 //!
 //! ```
-//! use fdi_plants::{MlvParams, mlv_paper2_model};
+//! use fdi_plants::{MlvParams, MlvPaper2Model, mlv_paper2_model};
 //! use fdi_traits::{Delta, ModelStructure};
 //! use nalgebra::Vector3;
 //! let p = MlvParams::default();
-//! let model = mlv_paper2_model::<f64, Delta>(&p, 300.0, 1e-4)?;
+//! let model: MlvPaper2Model<f64, Delta> = mlv_paper2_model(&p, 300.0, 1e-4)?;
 //! assert_eq!(model.info().name, "paper2");
 //! // θ = [e1 − a1, e0 − a0, b0] for the nominal MLV (eq. 29), E = (δ + 300)²
 //! let theta = Vector3::new(600.0 - p.a1(), 90_000.0 - p.a0(), p.b0());
@@ -285,10 +285,6 @@ pub fn mlv_full3_model<T: Real, F: Form, O: Offset>(
     dt: f64,
 ) -> Result<MlvFull3Model<T, F, O>, FdiError> {
     let map = params.full3_map()?;
-    let inner = Full3::<T, F, O>::new(Full3Config {
-        eta,
-        dt,
-        ..Default::default()
-    })?;
+    let inner = Full3::<T, F, O>::new(Full3Config { eta, dt })?;
     Mapped::new(inner, map)
 }

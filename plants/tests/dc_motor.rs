@@ -5,7 +5,7 @@ use fdi_plants::dc_motor::{DcMotorRoot, dc_motor_physical_with};
 use fdi_plants::excitation::{Prbs, PrbsConfig, Signal};
 use fdi_plants::{
     DcMotor, DcMotorConfig, DcMotorModel, DcMotorModelConfig, DcMotorParams, OpenLoop,
-    OpenLoopConfig, PhysicalPlant, dc_motor_physical,
+    OpenLoopConfig, PhysicalPlant, dc_motor_model, dc_motor_physical,
 };
 use fdi_traits::{Delta, FaultEvent, FaultSchedule, FaultShape, FdiError, ModelStructure, Plant};
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -213,7 +213,7 @@ fn physical_map_errors() {
         dc_motor_physical(p.a0(), p.a1(), p.b0(), p.k, -1.0),
         Err(FdiError::InvalidConfig { field: "j", .. })
     ));
-    let m = DcMotorModel::<f64, Delta>::new(DcMotorModelConfig::default()).unwrap();
+    let m: DcMotorModel<f64, Delta> = dc_motor_model(DcMotorModelConfig::default()).unwrap();
     let mut out = [0.0; 2];
     assert!(matches!(
         m.physical(&Vector3::new(0.0, 0.0, 1.0), &mut out),
@@ -223,7 +223,7 @@ fn physical_map_errors() {
 
 /// Batch least squares of the regressions of one run (noise-free), returns [R, L, b].
 fn identify(ol: &mut OpenLoop<DcMotor>, k0: u64, n: u64) -> [f64; 3] {
-    let model = DcMotorModel::<f64, Delta>::new(DcMotorModelConfig::default()).unwrap();
+    let model: DcMotorModel<f64, Delta> = dc_motor_model(DcMotorModelConfig::default()).unwrap();
     let mut st = model.init_state();
     let mut prbs = Prbs::new(
         &PrbsConfig {

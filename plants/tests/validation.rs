@@ -6,7 +6,7 @@ use fdi_plants::excitation::{
 use fdi_plants::{
     ClosedLoop, ClosedLoopConfig, DcMotor, DcMotorConfig, DcMotorModel, DcMotorModelConfig,
     DcMotorParams, Mlv, MlvConfig, MlvParams, MlvVariant, OpenLoop, OpenLoopConfig, PhysicalPlant,
-    PidConfig, PidController,
+    PidConfig, PidController, dc_motor_model,
 };
 use fdi_traits::{Delta, FaultEvent, FaultKind, FaultSchedule, FaultShape, FdiError, Plant};
 use rand::SeedableRng;
@@ -211,7 +211,7 @@ fn dc_motor_branches() {
         .unwrap_err();
         assert_eq!(field(e), name);
     }
-    let m = |c: DcMotorModelConfig| DcMotorModel::<f64, Delta>::new(c).map(|_| ());
+    let m = |c: DcMotorModelConfig| dc_motor_model(c).map(|_: DcMotorModel<f64, Delta>| ());
     let d = DcMotorModelConfig::default();
     assert_eq!(
         field(m(DcMotorModelConfig { k: 0.0, ..d }).unwrap_err()),

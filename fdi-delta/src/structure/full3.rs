@@ -1,6 +1,5 @@
 //! The third-order structure `full3` (SPEC 3.3; beyond the paper, needed for single faults).
 
-use alloc::format;
 use core::marker::PhantomData;
 
 use fdi_traits::{
@@ -8,13 +7,10 @@ use fdi_traits::{
 };
 use nalgebra::{DefaultAllocator, DimName};
 
-use super::{
-    DEFAULT_DT, DEFAULT_ETA, MLV_KI, MLV_M, NoOffset, Offset, P0Scaling, all_finite, positive,
-    usable,
-};
+use super::{DEFAULT_DT, DEFAULT_ETA, NoOffset, Offset, P0Scaling};
 use crate::svf::{Svf, SvfState};
 
-/// Configuration of [`Full3`] (defaults: SPEC 7 and the MLV constants of SPEC 2.1).
+/// Configuration of [`Full3`] (defaults: SPEC 7).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
@@ -26,10 +22,6 @@ pub struct Full3Config {
     pub eta: f64,
     /// Sampling period, s (default 1e-4).
     pub dt: f64,
-    /// Force/current constant k_i, N/A (default 44).
-    pub ki: f64,
-    /// Mass m, kg (default 3).
-    pub m: f64,
 }
 
 impl Default for Full3Config {
@@ -37,8 +29,6 @@ impl Default for Full3Config {
         Full3Config {
             eta: DEFAULT_ETA,
             dt: DEFAULT_DT,
-            ki: MLV_KI,
-            m: MLV_M,
         }
     }
 }
@@ -68,23 +58,23 @@ impl<T: Real> Full3State<T> {
 /// A non-finite u(k) or y(k) leaves the filters unchanged and returns a NaN target (NaN policy,
 /// docs/numerics.md).
 ///
-/// Model names `c0, c1, c2, d0` (+ `offset`). Physical map (SPEC 6, k_i and m known):
-/// L̂0 = −k_i/(m·d̂0), k̂z = k_i²/L̂0 − m·ĉ1, R̂ = −m·L̂0·ĉ0/k̂z; physical names `R, L0, kz`.
-/// For the `linearised` plant c2 = R/L0, c1 = −k_z/m + k_i²/(m L0), c0 = −k_z R/(m L0),
-/// d0 = −k_i/(m L0).
+/// Model names `c0, c1, c2, d0` (+ `offset`); no physical map (the plant brings one, e.g.
+/// fdi-plants' `MlvFull3Map`; attach it with [`Mapped`](super::Mapped)). For the MLV's
+/// `linearised` variant c2 = R/L0, c1 = −k_z/m + k_i²/(m L0), c0 = −k_z R/(m L0), d0 = −k_i/(m L0)
+/// (SPEC 3.3).
 ///
 /// ```
 /// use fdi_delta::structure::{Full3, Full3Config};
 /// use fdi_traits::{Delta, ModelStructure};
 /// use nalgebra::Vector4;
 /// let f = Full3::<f64, Delta>::new(Full3Config::default()).unwrap();
-/// let (ki, kz, m, r, l0) = (44.0, 58000.0, 3.0, 7.0, 0.033);
-/// let (c2, c1, c0, d0) = (r / l0, -kz / m + ki * ki / (m * l0), -kz * r / (m * l0), -ki / (m * l0));
+/// assert_eq!(f.e(), [900.0, 270_000.0, 27e6]); // E(δ) = (δ + 300)³
+/// let (c2, c1, c0, d0) = (212.0, 222.0, -4.1e6, -444.0);
 /// let theta = Vector4::new(900.0 - c2, 270_000.0 - c1, 27e6 - c0, d0);
-/// let p = f.physical_named(&theta).unwrap();
-/// assert!((p.get("R").unwrap() / r - 1.0).abs() < 1e-12);
-/// assert!((p.get("L0").unwrap() / l0 - 1.0).abs() < 1e-12);
-/// assert!((p.get("kz").unwrap() / kz - 1.0).abs() < 1e-12);
+/// let m = f.model_named(&theta);
+/// assert_eq!(m.names, ["c0", "c1", "c2", "d0"]);
+/// assert_eq!(m.values, [c0, c1, c2, d0]);
+/// assert!(f.info().physical_names.is_empty() && f.physical_named(&theta).is_err());
 /// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct Full3<T, F, O = NoOffset> {
@@ -97,21 +87,17 @@ pub struct Full3<T, F, O = NoOffset> {
 
 static THETA: [&str; 5] = ["e2-c2", "e1-c1", "e0-c0", "d0", "offset"];
 static MODEL: [&str; 5] = ["c0", "c1", "c2", "d0", "offset"];
-static PHYS: [&str; 3] = ["R", "L0", "kz"];
 
 impl<T: Real, F: Form, O: Offset> Full3<T, F, O> {
-    /// Validates the configuration: dt finite > 0, η finite > 0 with 0 < η·dt < 2, k_i and m finite
-    /// > 0.
+    /// Validates the configuration: dt finite > 0, η finite > 0 with 0 < η·dt < 2.
     pub fn new(cfg: Full3Config) -> Result<Self, FdiError> {
-        positive("ki", cfg.ki, "force/current constant k_i")?;
-        positive("m", cfg.m, "mass m")?;
         let svf = Svf::<T, F, 3>::new(cfg.eta, cfg.dt)?;
         let np = if O::ON { 5 } else { 4 };
         let info = StructureInfo {
             name: if O::ON { "full3+offset" } else { "full3" },
             theta_names: &THETA[..np],
             model_names: &MODEL[..np],
-            physical_names: &PHYS,
+            physical_names: &[],
             warmup: 3,
         };
         Ok(Full3 {
@@ -234,38 +220,5 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for Full3<T, F, O> {
         for (o, v) in out.iter_mut().zip(self.model_of(&th).iter()) {
             *o = *v;
         }
-    }
-
-    fn physical(&self, theta: &PVec<T, O::Np4>, out: &mut [f64]) -> Result<(), FdiError>
-    where
-        DefaultAllocator: ParamAlloc<O::Np4>,
-    {
-        const WHAT: &str = "full3 physical map";
-        if out.len() != 3 {
-            return Err(FdiError::DimensionMismatch {
-                what: "full3 physical output (R, L0, kz)",
-                expected: 3,
-                found: out.len(),
-            });
-        }
-        let mut th = [0.0; 5];
-        for (t, v) in th.iter_mut().zip(theta.iter()) {
-            *t = v.to_f64();
-        }
-        let [c0, c1, _c2, d0, _] = self.model_of(&th);
-        let (ki, m) = (self.cfg.ki, self.cfg.m);
-        if !(c0.is_finite() && c1.is_finite()) {
-            return Err(FdiError::Numerical {
-                what: WHAT,
-                reason: format!("ĉ0 = {c0}, ĉ1 = {c1} must be finite"),
-            });
-        }
-        let d0 = usable(WHAT, "d̂0", d0)?;
-        let l0 = usable(WHAT, "L̂0", -ki / (m * d0))?;
-        let kz = usable(WHAT, "k̂z", ki * ki / l0 - m * c1)?;
-        out[0] = -m * l0 * c0 / kz;
-        out[1] = l0;
-        out[2] = kz;
-        all_finite(WHAT, &PHYS, out)
     }
 }

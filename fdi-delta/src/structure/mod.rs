@@ -3,21 +3,37 @@
 //! | type | model | θ | Np |
 //! |---|---|---|---|
 //! | [`SecondOrder`] | (δ² + a1δ + a0) y = b0·u_p, u_p = u or u/(δ + 1/tm) | [e1 − a1, e0 − a0, b0] | 3 |
-//! | [`Paper2`] | `SecondOrder` with tm = Tm and the MLV map (SPEC 3.2, 6) | same | 3 |
-//! | [`Full3`] | (δ³ + c2δ² + c1δ + c0) y = d0·u (SPEC 3.3, 6) | [e2 − c2, e1 − c1, e0 − c0, d0] | 4 |
+//! | [`Full3`] | (δ³ + c2δ² + c1δ + c0) y = d0·u (SPEC 3.3) | [e2 − c2, e1 − c1, e0 − c0, d0] | 4 |
+//! | [`Mapped`] | any structure + a plant's [`PhysicalMap`](fdi_traits::PhysicalMap) (SPEC 6) | the inner's | the inner's |
 //!
 //! Each is generic over the scalar `T`, the form `F` ([`Delta`](fdi_traits::Delta),
 //! [`Shift`](fdi_traits::Shift), [`DirectForm`](fdi_traits::DirectForm)) of all its filters, and the
 //! offset mode `O` ([`NoOffset`], the default, or [`WithOffset`]).
 //!
+//! # Structures are plant-agnostic
+//! A structure knows its regression and its model parameters (`a0, a1, b0` or `c0, c1, c2, d0`),
+//! not the plant behind them: its `physical_names` are empty and its `physical()` is unsupported.
+//! The map from model to physical parameters belongs to the plant (fdi-plants: the MLV's
+//! `MlvPaper2Map` and `MlvFull3Map`, the DC motor's `DcMotorMap`) and is attached with
+//! [`Mapped`], which delegates the per-sample path unchanged.
+//!
+//! # `paper2`
+//! The paper's structure `paper2` (SPEC 3.2, paper eqs. 32–37) is [`SecondOrder`] with the known
+//! first-order prefilter 1/(δ + 1/Tm), i.e. `tm: Some(Tm)`, Tm = L0/R nominal and known:
+//! A(δ)Δz = b0·v1, A = δ² + a1δ + a0, v1 = Δv/(δ + 1/Tm), E = (δ + 300)²,
+//! φ(k) = [δz_f(k), z_f(k), v1_f(k)], θ = [e1 − a1, e0 − a0, b0]. With the MLV's map (paper
+//! eq. 38: R̂ = k_i²/(m·â1), L̂0 = −k_i/(m·b̂0), k̂z = −m·â0) it is fdi-plants' `MlvPaper2Model`;
+//! it is valid only while Tm = L0/R is unchanged (the paper's combined fault).
+//!
 //! # The offset regressor
 //! [`WithOffset`] appends one regressor: the constant 1 passed through the same filter chain as the
 //! input (prefilter, if any, then the SVF), i.e. a constant input disturbance d enters as
 //! θ_offset = b0·d (or d0·d). It absorbs operating-point offsets such as the −(R′ − R)·i0 voltage step
-//! of a physical R fault (SPEC 3.3). The parameter is named `"offset"` in θ and model names and is
-//! ignored by the physical maps. It is a type parameter rather than a run-time flag so that the
-//! parameter count stays a compile-time `Const` (3 → 4, 4 → 5) and no branch enters the hot path:
-//! `Paper2<f64, Delta, WithOffset>` has `Np = Const<4>`.
+//! of a physical R fault (SPEC 3.3). The parameter is named `"offset"` in θ and model names, last,
+//! so a physical map (which reads a prefix of the model names) ignores it. It is a type parameter
+//! rather than a run-time flag so that the parameter count stays a compile-time `Const` (3 → 4,
+//! 4 → 5) and no branch enters the hot path: `SecondOrder<f64, Delta, WithOffset>` has
+//! `Np = Const<4>`.
 //!
 //! # Per-sample order (SPEC 3.4)
 //! `regress(k, u, y)` (1) reads φ(k) from filter states that hold data up to k − 1, (2) pairs it with
@@ -33,12 +49,10 @@
 
 mod full3;
 mod mapped;
-mod paper2;
 mod second_order;
 
 pub use full3::{Full3, Full3Config, Full3State};
 pub use mapped::Mapped;
-pub use paper2::{Paper2, Paper2Config};
 pub use second_order::{SecondOrder, SecondOrderConfig, SecondOrderState};
 
 use alloc::format;
@@ -47,14 +61,6 @@ use core::fmt::Debug;
 use fdi_traits::FdiError;
 use nalgebra::{DimName, U3, U4, U5};
 
-/// MLV force/current constant k_i = 44 N/A (SPEC 2.1).
-pub const MLV_KI: f64 = 44.0;
-/// MLV mass m = 3 kg (SPEC 2.1).
-pub const MLV_M: f64 = 3.0;
-/// MLV coil resistance R = 7 Ω (SPEC 2.1).
-pub const MLV_R: f64 = 7.0;
-/// MLV nominal inductance L0 = 33 mH (SPEC 2.1).
-pub const MLV_L0: f64 = 0.033;
 /// Default SVF rate η = 300 s⁻¹ (SPEC 3.2, 7).
 pub const DEFAULT_ETA: f64 = 300.0;
 /// Default sampling period dt = 0.1 ms (SPEC 7).
@@ -70,7 +76,7 @@ mod sealed {
 pub trait Offset: sealed::Sealed + Copy + Default + Debug + Send + Sync + 'static {
     /// True for [`WithOffset`].
     const ON: bool;
-    /// Parameter count of the three-parameter structures ([`SecondOrder`], [`Paper2`]): 3 or 4.
+    /// Parameter count of the three-parameter structure ([`SecondOrder`]): 3 or 4.
     type Np3: DimName;
     /// Parameter count of the four-parameter structure ([`Full3`]): 4 or 5.
     type Np4: DimName;
@@ -162,39 +168,4 @@ pub fn shift_p0_factor(dt: f64, lambda_z: f64, gamma: f64) -> Result<f64, FdiErr
         ));
     }
     Ok(dt * lambda_z / gamma)
-}
-
-/// Validates a positive finite constant.
-pub(crate) fn positive(field: &'static str, v: f64, what: &str) -> Result<(), FdiError> {
-    if !(v.is_finite() && v > 0.0) {
-        return Err(FdiError::invalid(
-            field,
-            format!("{what} must be finite and > 0, got {v}"),
-        ));
-    }
-    Ok(())
-}
-
-/// A denominator estimate usable in a physical map: finite and nonzero.
-pub(crate) fn usable(what: &'static str, name: &str, v: f64) -> Result<f64, FdiError> {
-    if !v.is_finite() || v == 0.0 {
-        return Err(FdiError::Numerical {
-            what,
-            reason: format!("{name} = {v} is zero or not finite; the physical map is undefined"),
-        });
-    }
-    Ok(v)
-}
-
-/// Checks that every physical value is finite.
-pub(crate) fn all_finite(what: &'static str, names: &[&str], out: &[f64]) -> Result<(), FdiError> {
-    for (n, v) in names.iter().zip(out) {
-        if !v.is_finite() {
-            return Err(FdiError::Numerical {
-                what,
-                reason: format!("{n} = {v} is not finite"),
-            });
-        }
-    }
-    Ok(())
 }

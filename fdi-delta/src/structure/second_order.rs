@@ -1,4 +1,11 @@
 //! The generic second-order structure (δ² + a1δ + a0)·y = b0·u_p.
+//!
+//! With the known first-order prefilter u_p = u/(δ + 1/Tm) (`tm: Some(Tm)`) this is the paper's
+//! `paper2` (SPEC 3.2, paper eqs. 32–37): A(δ)Δz = b0·v1, v1 = Δv/(δ + 1/Tm) with the MLV's
+//! nominal, known Tm = L0/R, E = (δ + 300)², φ(k) = [δz_f(k), z_f(k), v1_f(k)],
+//! θ = [e1 − a1, e0 − a0, b0]; the MLV's physical map (paper eq. 38) comes from fdi-plants
+//! (`MlvPaper2Map`, attached with [`Mapped`](super::Mapped)). Without prefilter it is the DC
+//! motor's structure.
 
 use alloc::format;
 use core::marker::PhantomData;
@@ -37,7 +44,7 @@ impl Default for SecondOrderConfig {
     }
 }
 
-/// Per-run filter state of [`SecondOrder`] (and [`Paper2`](super::Paper2)).
+/// Per-run filter state of [`SecondOrder`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SecondOrderState<T: Real> {
     y: SvfState<T, 2>,
@@ -68,8 +75,9 @@ impl<T: Real> SecondOrderState<T> {
 /// If u(k) or y(k) is not finite the filters hold their state and the returned target is NaN, so
 /// the estimator refuses the sample with [`FdiError::NonFinite`] naming k (docs/numerics.md).
 ///
-/// Model names `a0, a1, b0` (+ `offset`); no physical map (plants that use it, such as a DC motor,
-/// wrap it and add their own). The prefilter follows the same form `F` as the SVF: delta
+/// Model names `a0, a1, b0` (+ `offset`); no physical map: the plant brings one (the MLV's
+/// `MlvPaper2Map`, the DC motor's `DcMotorMap` in fdi-plants) and [`Mapped`](super::Mapped)
+/// attaches it. The prefilter follows the same form `F` as the SVF: delta
 /// v ← v + dt·(u − v/tm), shift v ← (1 − dt/tm)·v + dt·u; for a first-order filter without derivative
 /// outputs the direct-form difference equation is the shift one (it is [`Svf`] of order 1 with
 /// η = 1/tm).
@@ -123,17 +131,11 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
     /// Validates the configuration (dt finite > 0, η finite > 0, 0 < η·dt < 2, tm finite > 0 and
     /// 0 < dt/tm < 2 when given).
     pub fn new(cfg: SecondOrderConfig) -> Result<Self, FdiError> {
-        Self::with_name(
-            cfg,
-            if O::ON {
-                "second_order+offset"
-            } else {
-                "second_order"
-            },
-        )
-    }
-
-    pub(crate) fn with_name(cfg: SecondOrderConfig, name: &'static str) -> Result<Self, FdiError> {
+        let name = if O::ON {
+            "second_order+offset"
+        } else {
+            "second_order"
+        };
         let svf = Svf::<T, F, 2>::new(cfg.eta, cfg.dt)?;
         let pre = match cfg.tm {
             Some(tm) => Some(prefilter::<T, F>(tm, cfg.dt)?),
@@ -173,7 +175,7 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
     }
 
     /// The model parameters [a0, a1, b0] (+ offset) of θ.
-    pub(crate) fn model_of(&self, theta: &[f64]) -> [f64; 4] {
+    fn model_of(&self, theta: &[f64]) -> [f64; 4] {
         let off = if O::ON { theta[3] } else { 0.0 };
         [self.e[1] - theta[1], self.e[0] - theta[0], theta[2], off]
     }
