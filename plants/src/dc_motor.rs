@@ -29,12 +29,13 @@
 //!
 //! # Physical map (the inverse problem)
 //! A 2nd-order δ model structure estimates a0, a1, b0. With K and J known (name-plate data), L, R, b
-//! follow ([`dc_motor_physical`]): L = K/(J b0); the two rates x = b/J and y = R/L satisfy
-//! x + y = a1 and x·y = a0 − K²/(LJ) = a0 − K b0, so they are the roots of
-//! t² − a1 t + (a0 − K b0) = 0. The quadratic does not say which root is which: the **physical root**
-//! is chosen by [`DcMotorRoot`] — by default the electrical rate is the faster one, R/L ≥ b/J (the
-//! armature time constant L/R is far below the mechanical one J/b in ordinary motors, as in
-//! [`DcMotorParams::default`]: R/L = 400 s⁻¹, b/J = 1 s⁻¹).
+//! follow ([`dc_motor_physical`]; as the plant's [`PhysicalMap`]: [`DcMotorMap`], which
+//! [`dc_motor_model`] attaches to the structure to make [`DcMotorModel`]): L = K/(J b0); the two
+//! rates x = b/J and y = R/L satisfy x + y = a1 and x·y = a0 − K²/(LJ) = a0 − K b0, so they are the
+//! roots of t² − a1 t + (a0 − K b0) = 0. The quadratic does not say which root is which: the
+//! **physical root** is chosen by [`DcMotorRoot`] — by default the electrical rate is the faster
+//! one, R/L ≥ b/J (the armature time constant L/R is far below the mechanical one J/b in ordinary
+//! motors, as in [`DcMotorParams::default`]: R/L = 400 s⁻¹, b/J = 1 s⁻¹).
 //!
 //! ```
 //! use fdi_plants::dc_motor::{dc_motor_physical, DcMotorParams};
@@ -46,12 +47,9 @@
 
 use alloc::format;
 
-use fdi_delta::structure::{NoOffset, Offset, SecondOrder, SecondOrderConfig, SecondOrderState};
-use fdi_traits::{
-    FaultSchedule, FdiError, Form, ModelStructure, PVec, ParamAlloc, Real, Regression,
-    StructureInfo,
-};
-use nalgebra::{DMatrix, DefaultAllocator, Matrix2, Vector2};
+use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderConfig};
+use fdi_traits::{FaultSchedule, FdiError, Form, PhysicalMap, Real};
+use nalgebra::{DMatrix, Matrix2, Vector2};
 
 use crate::faults::ParameterFaults;
 use crate::lti::DiscreteLti;
@@ -413,19 +411,22 @@ impl Default for DcMotorModelConfig {
 
 static DC_PHYS: [&str; 3] = ["R", "L", "b"];
 
-/// The identification structure for the DC motor: fdi-delta's
-/// [`SecondOrder`] (δ² + a1δ + a0)ω = b0·v (no input prefilter; θ = [e1 − a1, e0 − a0, b0],
-/// model names `a0, a1, b0`), plus the physical map to `R, L, b` ([`dc_motor_physical_with`]).
+/// The identification structure for the DC motor: fdi-delta's [`SecondOrder`]
+/// (δ² + a1δ + a0)ω = b0·v (no input prefilter; θ = [e1 − a1, e0 − a0, b0], model names
+/// `a0, a1, b0`) with the physical map [`DcMotorMap`] to `R, L, b`, combined by fdi-delta's
+/// [`Mapped`]. Build it with [`dc_motor_model`]; the inner structure is [`Mapped::inner`] (for
+/// its `p0_diagonal`).
 ///
 /// The δ-model coefficients estimate the continuous a0, a1, b0 with an O(dt) bias (SPEC 1: the ZOH
 /// sampling zero b1·δ is not in the structure), so R̂, L̂, b̂ carry it too; fault *sizes* are ratios
 /// to the fault-free reference estimate, which cancels most of it (SPEC 6).
 ///
 /// ```
-/// use fdi_plants::dc_motor::{DcMotorModel, DcMotorModelConfig, DcMotorParams};
+/// use fdi_plants::dc_motor::{dc_motor_model, DcMotorModel, DcMotorModelConfig, DcMotorParams};
 /// use fdi_traits::{Delta, ModelStructure};
 /// use nalgebra::Vector3;
-/// let m = DcMotorModel::<f64, Delta>::new(DcMotorModelConfig::default()).unwrap();
+/// let m: DcMotorModel<f64, Delta> = dc_motor_model(DcMotorModelConfig::default()).unwrap();
+/// assert_eq!(m.info().name, "dc_motor2");
 /// let p = DcMotorParams::default();
 /// // θ = [e1 − a1, e0 − a0, b0] with E = (δ + 300)²: e1 = 600, e0 = 90000.
 /// let theta = Vector3::new(600.0 - p.a1(), 90000.0 - p.a0(), p.b0());
@@ -433,18 +434,37 @@ static DC_PHYS: [&str; 3] = ["R", "L", "b"];
 /// assert!((phys.get("R").unwrap() - 2.0).abs() < 1e-9);
 /// assert!((phys.get("L").unwrap() - 5e-3).abs() < 1e-12);
 /// ```
-#[derive(Clone, Debug, PartialEq)]
-pub struct DcMotorModel<T, F, O = NoOffset> {
-    cfg: DcMotorModelConfig,
-    inner: SecondOrder<T, F, O>,
-    info: StructureInfo,
+pub type DcMotorModel<T, F, O = NoOffset> = Mapped<SecondOrder<T, F, O>, DcMotorMap>;
+
+/// The DC motor's physical map (module docs): model parameters `a0, a1, b0` of
+/// (δ² + a1δ + a0)ω = b0·v → `R, L, b`, with K and J known and the root choice `root`
+/// ([`dc_motor_physical_with`]).
+///
+/// ```
+/// use fdi_plants::dc_motor::{DcMotorMap, DcMotorParams, DcMotorRoot};
+/// use fdi_traits::PhysicalMap;
+/// let p = DcMotorParams::default();
+/// let map = DcMotorMap::new(p.k, p.j, DcMotorRoot::ElectricalFaster)?;
+/// let mut out = [0.0; 3];
+/// map.physical(&[p.a0(), p.a1(), p.b0()], &mut out)?;
+/// assert!((out[0] - p.r).abs() < 1e-12 * p.r && (out[1] - p.l).abs() < 1e-12 * p.l);
+/// assert_eq!(map.physical_names(), ["R", "L", "b"]);
+/// # Ok::<(), fdi_traits::FdiError>(())
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DcMotorMap {
+    /// Known torque constant K, N m/A.
+    pub k: f64,
+    /// Known inertia J, kg m².
+    pub j: f64,
+    /// Which root of the rate quadratic is R/L.
+    pub root: DcMotorRoot,
 }
 
-impl<T: Real, F: Form, O: Offset> DcMotorModel<T, F, O> {
-    /// Validates the configuration: the SVF's (dt, η) as [`SecondOrder::new`] does, K and J finite
-    /// and > 0.
-    pub fn new(cfg: DcMotorModelConfig) -> Result<Self, FdiError> {
-        for (field, v) in [("k", cfg.k), ("j", cfg.j)] {
+impl DcMotorMap {
+    /// Validates K and J (finite, > 0; fields `"k"`, `"j"`).
+    pub fn new(k: f64, j: f64, root: DcMotorRoot) -> Result<Self, FdiError> {
+        for (field, v) in [("k", k), ("j", j)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(FdiError::invalid(
                     field,
@@ -452,68 +472,22 @@ impl<T: Real, F: Form, O: Offset> DcMotorModel<T, F, O> {
                 ));
             }
         }
-        let inner = SecondOrder::<T, F, O>::new(SecondOrderConfig {
-            eta: cfg.eta,
-            dt: cfg.dt,
-            tm: None,
-        })?;
-        let mut info = inner.info().clone();
-        info.name = if O::ON {
-            "dc_motor2+offset"
-        } else {
-            "dc_motor2"
-        };
-        info.physical_names = &DC_PHYS;
-        Ok(DcMotorModel { cfg, inner, info })
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &DcMotorModelConfig {
-        &self.cfg
-    }
-
-    /// The wrapped second-order structure.
-    pub fn second_order(&self) -> &SecondOrder<T, F, O> {
-        &self.inner
+        Ok(DcMotorMap { k, j, root })
     }
 }
 
-impl<T: Real, F: Form, O: Offset> ModelStructure for DcMotorModel<T, F, O> {
-    type T = T;
-    type Np = O::Np3;
-    type State = SecondOrderState<T>;
+static DC_MODEL: [&str; 3] = ["a0", "a1", "b0"];
 
-    fn info(&self) -> &StructureInfo {
-        &self.info
+impl PhysicalMap for DcMotorMap {
+    fn physical_names(&self) -> &'static [&'static str] {
+        &DC_PHYS
     }
 
-    fn n_params(&self) -> O::Np3 {
-        self.inner.n_params()
+    fn model_names(&self) -> &'static [&'static str] {
+        &DC_MODEL
     }
 
-    fn init_state(&self) -> SecondOrderState<T> {
-        self.inner.init_state()
-    }
-
-    #[inline]
-    fn regress(&self, st: &mut SecondOrderState<T>, k: u64, u: T, y: T) -> Regression<T, O::Np3>
-    where
-        DefaultAllocator: ParamAlloc<O::Np3>,
-    {
-        self.inner.regress(st, k, u, y)
-    }
-
-    fn model_parameters(&self, theta: &PVec<T, O::Np3>, out: &mut [f64])
-    where
-        DefaultAllocator: ParamAlloc<O::Np3>,
-    {
-        self.inner.model_parameters(theta, out)
-    }
-
-    fn physical(&self, theta: &PVec<T, O::Np3>, out: &mut [f64]) -> Result<(), FdiError>
-    where
-        DefaultAllocator: ParamAlloc<O::Np3>,
-    {
+    fn physical(&self, model: &[f64], out: &mut [f64]) -> Result<(), FdiError> {
         if out.len() != 3 {
             return Err(FdiError::DimensionMismatch {
                 what: "DC motor physical output (R, L, b)",
@@ -521,11 +495,38 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for DcMotorModel<T, F, O> {
                 found: out.len(),
             });
         }
-        let mut m = [0.0; 4];
-        self.inner.model_parameters(theta, &mut m);
-        let [a0, a1, b0, _] = m;
-        let rlb = dc_motor_physical_with(a0, a1, b0, self.cfg.k, self.cfg.j, self.cfg.root)?;
+        if model.len() < 3 {
+            return Err(FdiError::DimensionMismatch {
+                what: "DC motor physical map input (a0, a1, b0)",
+                expected: 3,
+                found: model.len(),
+            });
+        }
+        let rlb = dc_motor_physical_with(model[0], model[1], model[2], self.k, self.j, self.root)?;
         out.copy_from_slice(&rlb);
         Ok(())
     }
+}
+
+/// Builds the DC motor's identification model [`DcMotorModel`] from `cfg`: validates K and J
+/// ([`DcMotorMap::new`]) and the SVF's (dt, η) as `SecondOrder::new` does; named `dc_motor2`
+/// (`dc_motor2+offset`).
+pub fn dc_motor_model<T: Real, F: Form, O: Offset>(
+    cfg: DcMotorModelConfig,
+) -> Result<DcMotorModel<T, F, O>, FdiError> {
+    let map = DcMotorMap::new(cfg.k, cfg.j, cfg.root)?;
+    let inner = SecondOrder::<T, F, O>::new(SecondOrderConfig {
+        eta: cfg.eta,
+        dt: cfg.dt,
+        tm: None,
+    })?;
+    Mapped::named(
+        inner,
+        map,
+        if O::ON {
+            "dc_motor2+offset"
+        } else {
+            "dc_motor2"
+        },
+    )
 }
