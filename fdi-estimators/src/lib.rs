@@ -109,6 +109,7 @@ pub mod batch;
 mod config;
 mod equivalence;
 mod form;
+mod guard;
 mod linalg;
 pub mod modifier;
 pub mod modifiers;

@@ -11,6 +11,7 @@ use nalgebra::{DefaultAllocator, Dim};
 
 use crate::config::{PdPolicy, RlsConfig, UpdateForm};
 use crate::form::RlsForm;
+use crate::guard::{self, Failure, Guarded};
 use crate::linalg;
 use crate::modifier::{Activity, CovarianceModifier, Gain, ModifyCtx, Scaling, Setup};
 use crate::modifiers::ExpForgetting;
@@ -33,6 +34,9 @@ use crate::modifiers::ExpForgetting;
 /// The innovation reported is `Innovation { k, error: ε, scale: den }`.
 ///
 /// # Guards (GuardCounters)
+/// The input checks, the PD policy loop and the counters are one implementation shared with
+/// [`UdRls`](crate::UdRls) (crate-private module `guard`), so both refuse the same inputs with the
+/// same errors.
 /// * φ or y not finite → [`FdiError::NonFinite`] naming the step, θ̂ and P untouched
 ///   (`rejected_non_finite`);
 /// * loss of positive definiteness → detected by cheap certificates every update (φᵀPφ ≥ 0,
@@ -67,12 +71,6 @@ where
 pub type DeltaRls<T, Np, C = ExpForgetting<T>> = Rls<T, Np, Delta, C>;
 /// Shift-form RLS (SPEC 4.2); exponential forgetting by default.
 pub type ShiftRls<T, Np, C = ExpForgetting<T>> = Rls<T, Np, Shift, C>;
-
-enum Failure {
-    /// Positive definiteness lost; carries the offending value (pivot, diagonal or φᵀPφ).
-    Pd(f64),
-    Other(FdiError),
-}
 
 /// Sizes up to this are computed inline (fully unrolled for `Const`); larger ones in out-of-line
 /// functions whose `&`/`&mut` arguments carry no-alias information, which lets LLVM vectorise the
@@ -272,35 +270,9 @@ where
         self.theta.len()
     }
 
-    fn check_input(&mut self, reg: &Regression<T, Np>) -> Result<(), FdiError> {
-        let n = self.theta.len();
-        if reg.phi.len() != n {
-            return Err(FdiError::DimensionMismatch {
-                what: "regressor phi",
-                expected: n,
-                found: reg.phi.len(),
-            });
-        }
-        if !linalg::all_finite(reg.phi.as_slice()) {
-            self.counters.rejected_non_finite += 1;
-            return Err(FdiError::NonFinite {
-                what: "regressor",
-                step: reg.k,
-            });
-        }
-        if !reg.y.is_finite() {
-            self.counters.rejected_non_finite += 1;
-            return Err(FdiError::NonFinite {
-                what: "output",
-                step: reg.k,
-            });
-        }
-        Ok(())
-    }
-
     /// One attempt at an update from the current (θ̂, P). Commits only on success.
     #[inline]
-    fn attempt(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, Failure> {
+    fn attempt_update(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, Failure> {
         let n = self.theta.len();
         let update = self.cfg.update;
         let phi = reg.phi.as_slice();
@@ -344,9 +316,7 @@ where
             s += f * gi;
         }
         // φᵀPφ ≥ 0 for a positive semidefinite P; NaN and +inf fail too.
-        if !(s >= T::zero() && s < T::lit(f64::INFINITY)) {
-            return Err(Failure::Pd(s.to_f64()));
-        }
+        guard::quadratic_form(s)?;
 
         // den = w + c·s. Delta: κ = dt·α/den = α/(w/dt + s), which keeps one multiplication off
         // the loop-carried chain; the reported scale is dt·(w/dt + s) = den.
@@ -440,21 +410,12 @@ where
                 *hi = v;
             }
             if !finite {
-                let worst = h
-                    .iter()
-                    .find(|x| !x.is_finite())
-                    .map_or(f64::NAN, |x| x.to_f64());
-                return Err(Failure::Other(FdiError::Diverged {
-                    what: "theta",
-                    step: reg.k,
-                    value: worst,
-                }));
+                return Err(guard::theta_diverged(h, reg.k));
             }
         }
         core::mem::swap(&mut self.theta, &mut self.h);
         self.cur ^= 1;
-        self.counters.updates += 1;
-        add_activity(&mut self.counters, activity);
+        guard::count_commit(&mut self.counters, activity);
         Ok(Innovation {
             k: reg.k,
             error: e,
@@ -463,10 +424,35 @@ where
     }
 }
 
-#[inline(always)]
-pub(crate) fn add_activity(c: &mut GuardCounters, a: Activity) {
-    c.covariance_resets += a.resets;
-    c.bound_activations += a.bound_activations;
+impl<T: Real, Np: Dim, F: RlsForm, C: CovarianceModifier<T, Np>> Guarded<T, Np> for Rls<T, Np, F, C>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    const COVARIANCE: &'static str = "covariance";
+
+    #[inline(always)]
+    fn dimension(&self) -> usize {
+        self.theta.len()
+    }
+
+    #[inline(always)]
+    fn pd_policy(&self) -> PdPolicy {
+        self.cfg.pd_policy
+    }
+
+    #[inline(always)]
+    fn counters_mut(&mut self) -> &mut GuardCounters {
+        &mut self.counters
+    }
+
+    #[inline(always)]
+    fn attempt(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, Failure> {
+        self.attempt_update(reg)
+    }
+
+    fn restore_p0(&mut self) {
+        self.bufs[self.cur].copy_from(&self.cfg.p0);
+    }
 }
 
 /// `Send` of the storage is spelled out because nalgebra cannot prove it for a generic `Np`; every
@@ -481,29 +467,7 @@ where
     type Np = Np;
 
     fn update(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, FdiError> {
-        self.check_input(reg)?;
-        // One call site for `attempt`, so it is inlined (and optimised) once.
-        let mut repaired = false;
-        loop {
-            match self.attempt(reg) {
-                Ok(innov) => return Ok(innov),
-                Err(Failure::Other(e)) => return Err(e),
-                Err(Failure::Pd(v)) => {
-                    self.counters.pd_losses += 1;
-                    if self.cfg.pd_policy == PdPolicy::Repair && !repaired {
-                        self.bufs[self.cur].copy_from(&self.cfg.p0);
-                        self.counters.pd_repairs += 1;
-                        repaired = true;
-                        continue;
-                    }
-                    return Err(FdiError::NotPositiveDefinite {
-                        what: "covariance",
-                        step: reg.k,
-                        min_diag: v,
-                    });
-                }
-            }
-        }
+        guard::guarded_update(self, reg)
     }
 
     fn theta(&self) -> &PVec<T, Np> {

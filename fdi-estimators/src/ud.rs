@@ -12,7 +12,9 @@ use nalgebra::{DefaultAllocator, Dim, U1};
 
 use crate::config::{PdPolicy, RlsConfig, UpdateForm};
 use crate::form::RlsForm;
+use crate::guard::{self, Failure, Guarded};
 use crate::linalg;
+use crate::modifier::Activity;
 use crate::modifiers::ExpForgetting;
 
 /// RLS in U-D factorised form, P = U·D·Uᵀ (U unit upper triangular, D diagonal), updated with
@@ -99,11 +101,6 @@ where
     Ok(())
 }
 
-enum Failure {
-    Pd(f64),
-    Other(FdiError),
-}
-
 impl<T: Real, Np: Dim, F: RlsForm> UdRls<T, Np, F>
 where
     DefaultAllocator: ParamAlloc<Np>,
@@ -188,7 +185,7 @@ where
         linalg::symmetrise_from_upper(o, n);
     }
 
-    fn attempt(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, Failure> {
+    fn attempt_update(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, Failure> {
         let n = self.d.len();
         let phi = reg.phi.as_slice();
         let mut yhat = T::zero();
@@ -215,9 +212,7 @@ where
                 s += acc * v[j];
             }
         }
-        if !(s >= T::zero() && s.is_finite()) {
-            return Err(Failure::Pd(s.to_f64()));
-        }
+        guard::quadratic_form(s)?;
         let (c, w) = if F::IS_DELTA {
             (self.cfg.dt, self.cfg.gamma)
         } else {
@@ -270,25 +265,49 @@ where
             *x = t + ke * bi;
         }
         if !linalg::all_finite(th) {
-            let worst = th
-                .iter()
-                .find(|x| !x.is_finite())
-                .map_or(f64::NAN, |x| x.to_f64());
-            return Err(Failure::Other(FdiError::Diverged {
-                what: "theta",
-                step: reg.k,
-                value: worst,
-            }));
+            return Err(guard::theta_diverged(th, reg.k));
         }
         core::mem::swap(&mut self.theta, &mut self.th_next);
         core::mem::swap(&mut self.u, &mut self.u_next);
         core::mem::swap(&mut self.d, &mut self.d_next);
-        self.counters.updates += 1;
+        guard::count_commit(&mut self.counters, Activity::NONE);
         Ok(Innovation {
             k: reg.k,
             error: e,
             scale: den,
         })
+    }
+}
+
+impl<T: Real, Np: Dim, F: RlsForm> Guarded<T, Np> for UdRls<T, Np, F>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    const COVARIANCE: &'static str = "U-D factor D";
+
+    #[inline(always)]
+    fn dimension(&self) -> usize {
+        self.d.len()
+    }
+
+    #[inline(always)]
+    fn pd_policy(&self) -> PdPolicy {
+        self.cfg.pd_policy
+    }
+
+    #[inline(always)]
+    fn counters_mut(&mut self) -> &mut GuardCounters {
+        &mut self.counters
+    }
+
+    #[inline(always)]
+    fn attempt(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, Failure> {
+        self.attempt_update(reg)
+    }
+
+    fn restore_p0(&mut self) {
+        self.u.copy_from(&self.u0);
+        self.d.copy_from(&self.d0);
     }
 }
 
@@ -302,50 +321,7 @@ where
     type Np = Np;
 
     fn update(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, FdiError> {
-        let n = self.d.len();
-        if reg.phi.len() != n {
-            return Err(FdiError::DimensionMismatch {
-                what: "regressor phi",
-                expected: n,
-                found: reg.phi.len(),
-            });
-        }
-        if !linalg::all_finite(reg.phi.as_slice()) {
-            self.counters.rejected_non_finite += 1;
-            return Err(FdiError::NonFinite {
-                what: "regressor",
-                step: reg.k,
-            });
-        }
-        if !reg.y.is_finite() {
-            self.counters.rejected_non_finite += 1;
-            return Err(FdiError::NonFinite {
-                what: "output",
-                step: reg.k,
-            });
-        }
-        let mut repaired = false;
-        loop {
-            match self.attempt(reg) {
-                Ok(i) => return Ok(i),
-                Err(Failure::Other(e)) => return Err(e),
-                Err(Failure::Pd(v)) => {
-                    self.counters.pd_losses += 1;
-                    if self.cfg.pd_policy == PdPolicy::Repair && !repaired {
-                        self.u.copy_from(&self.u0);
-                        self.d.copy_from(&self.d0);
-                        self.counters.pd_repairs += 1;
-                        repaired = true;
-                        continue;
-                    }
-                    return Err(FdiError::NotPositiveDefinite {
-                        what: "U-D factor D",
-                        step: reg.k,
-                        min_diag: v,
-                    });
-                }
-            }
-        }
+        guard::guarded_update(self, reg)
     }
 
     fn theta(&self) -> &PVec<T, Np> {
