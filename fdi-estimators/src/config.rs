@@ -9,6 +9,11 @@ use crate::linalg;
 
 /// How the covariance update is computed (SPEC 4.3, "numerically robust forms").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
 pub enum UpdateForm {
     /// Exactly symmetric update (default): the upper triangle of `P − κ·g·gᵀ` is computed once and
     /// mirrored, so P is symmetric bit for bit after every update.
@@ -26,6 +31,9 @@ pub enum UpdateForm {
     /// formula of SPEC 4.3). Not exactly symmetric either, but its skew rounding error propagates by
     /// the congruence δ ↦ (I − Kφᵀ)·δ·(I − Kφᵀ)ᵀ/λz, which contracts on well-excited data, so the
     /// asymmetry stays at the rounding level. For the studies.
+    ///
+    /// Serialized as `naive_row`; [`UpdateForm::name`]'s `naive-row` is accepted too.
+    #[cfg_attr(feature = "serde", serde(alias = "naive-row"))]
     NaiveRow,
 }
 
@@ -42,6 +50,11 @@ impl UpdateForm {
 
 /// What an estimator does when it detects that P lost positive definiteness.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
 pub enum PdPolicy {
     /// Refuse the update with [`FdiError::NotPositiveDefinite`] naming the step; θ̂ and P keep their
     /// values from before the update (default).

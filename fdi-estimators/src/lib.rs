@@ -97,6 +97,12 @@
 //! ## no_std
 //! With `default-features = false` the crate is `no_std` + `alloc` (nalgebra with `libm`); the
 //! [`batch`] reference (faer) needs `std`.
+//!
+//! ## serde
+//! The feature `serde` (no_std-compatible) derives `Serialize`/`Deserialize` in snake_case on the
+//! plain configuration enums [`UpdateForm`] (`"symmetric"`, `"naive"`, `"naive_row"`), [`PdPolicy`]
+//! (`"error"`, `"repair"`) and [`Forgetting`] (`"none"`, `{ rate = 20.0 }`, `{ factor = 0.98 }`).
+//! The generic matrix-carrying types (configurations, modifiers) have no serde form.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![allow(non_snake_case)]
 // Validation is written as `!(x > lo)` on purpose: a NaN must fail every range check.

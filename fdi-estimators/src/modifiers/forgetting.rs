@@ -10,6 +10,11 @@ use crate::modifier::{Activity, CovarianceModifier, ModifyCtx, Scaling, Setup};
 
 /// How much to forget, in either domain. The two are related by λz = 1 − dt·λ (SPEC 4.1, 4.2).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
 pub enum Forgetting {
     /// No forgetting (λ = 0, λz = 1).
     None,
