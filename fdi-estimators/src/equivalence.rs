@@ -62,6 +62,23 @@ where
     DefaultAllocator: ParamAlloc<Np>,
 {
     delta.validate()?;
+    check_alpha(delta)?;
+    let dt = delta.dt.to_f64();
+    Forgetting::Rate(lambda).validate(dt)?;
+    let lambda_z = 1.0 - dt * lambda;
+    let (config, p_scale) = shift_config(delta, lambda_z)?;
+    Ok(ShiftEquivalent {
+        config,
+        forgetting: ExpForgetting::factor(lambda_z),
+        lambda_z,
+        p_scale,
+    })
+}
+
+fn check_alpha<T: Real, Np: Dim>(delta: &RlsConfig<T, Np>) -> Result<(), FdiError>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
     if delta.alpha != T::one() {
         return Err(FdiError::invalid(
             "alpha",
@@ -71,17 +88,23 @@ where
             ),
         ));
     }
+    Ok(())
+}
+
+/// The shift configuration for the overall forgetting factor `lambda_z` (validated by the caller):
+/// Γ = 1, P_shift(0) = c·P_δ(0) with c = dt·λz/Γ_δ; returns it with c. Checks α = 1.
+pub(crate) fn shift_config<T: Real, Np: Dim>(
+    delta: &RlsConfig<T, Np>,
+    lambda_z: f64,
+) -> Result<(RlsConfig<T, Np>, f64), FdiError>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    check_alpha(delta)?;
     let dt = delta.dt.to_f64();
-    Forgetting::Rate(lambda).validate(dt)?;
-    let lambda_z = 1.0 - dt * lambda;
     let p_scale = dt * lambda_z / delta.gamma.to_f64();
     let mut config = delta.clone();
     config.gamma = T::one();
     config.p0 = delta.p0.clone() * T::lit(p_scale);
-    Ok(ShiftEquivalent {
-        config,
-        forgetting: ExpForgetting::factor(lambda_z),
-        lambda_z,
-        p_scale,
-    })
+    Ok((config, p_scale))
 }

@@ -8,6 +8,7 @@
 //! | [`Rls<T, Np, F, C>`](Rls) | one kernel: form `F` = [`Delta`](fdi_traits::Delta) (hybrid delta RLS, paper eq. 12, SPEC 4.1) or [`Shift`](fdi_traits::Shift) (SPEC 4.2); covariance modification `C` |
 //! | [`DeltaRls`], [`ShiftRls`] | aliases with [`ExpForgetting`] as the default `C` |
 //! | [`UdRls<T, Np, F>`](UdRls) | Bierman U-D factorised update with exponential forgetting |
+//! | [`AnyRls<T, Np, F>`](AnyRls) | either of the two, chosen at run time; the kernel's modifier is an [`AnyModifier`] (every built-in modification, and chains of them, behind one enum; bit-identical to the static types) |
 //! | [`batch`] (feature `std`) | faer QR batch least squares, the reference for the tests |
 //!
 //! Update forms: [`UpdateForm::Symmetric`] (default; one triangle computed, then mirrored, so P is
@@ -20,7 +21,7 @@
 //! [`ConstantTrace`], [`Resetting`], [`TraceBounds`], [`EigenvalueBounds`], [`Directional`]
 //! (directional forgetting), [`NoModification`]. See [`modifiers`] for sources and valid ranges.
 //!
-//! [`shift_equivalent`] maps a delta configuration to the shift configuration with the same θ̂
+//! [`shift_equivalent`] (and, for any built-in modifier, [`AnyModifier::shift_equivalent`]) maps a delta configuration to the shift configuration with the same θ̂
 //! sequence (λz = 1 − dt·λ, P_shift = (dt·λz/Γ)·P_delta, SPEC 4.2), so an application can offer
 //! `form = delta | shift` from the same scenario numbers.
 //!
@@ -110,6 +111,7 @@
 
 extern crate alloc;
 
+mod any;
 #[cfg(feature = "std")]
 pub mod batch;
 mod config;
@@ -122,6 +124,7 @@ pub mod modifiers;
 mod rls;
 mod ud;
 
+pub use any::{AnyModifier, AnyRls, AnyShiftEquivalent, DeltaAnyRls, ShiftAnyRls};
 pub use config::{PdPolicy, RlsConfig, UpdateForm, scaled_p0};
 pub use equivalence::{ShiftEquivalent, shift_equivalent};
 pub use form::{RlsForm, form_name};

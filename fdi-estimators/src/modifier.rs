@@ -163,7 +163,8 @@ impl Activity {
 /// * The kernel applies [`scaling`](CovarianceModifier::scaling) (fused with the downdate) and then
 ///   [`modify`](CovarianceModifier::modify); a modifier must not apply its scaling again in `modify`.
 ///   Set [`MODIFIES`](CovarianceModifier::MODIFIES) to `false` when `modify` is the default no-op, so
-///   the kernel skips that pass and its checks.
+///   the kernel skips that pass and its checks (a run-time choice can refine it with
+///   [`modifies`](CovarianceModifier::modifies)).
 /// * `modify` receives an exactly symmetric P (in [`UpdateForm::Symmetric`](crate::UpdateForm)) and
 ///   must leave it exactly symmetric: elementwise operations, adding a symmetric matrix and
 ///   `P_ij − c·(v_i·v_j)` all do; otherwise finish with
@@ -214,6 +215,16 @@ where
 {
     /// False when [`modify`](CovarianceModifier::modify) does nothing (the kernel then skips it).
     const MODIFIES: bool = true;
+
+    /// The run-time refinement of [`MODIFIES`](CovarianceModifier::MODIFIES), for modifiers whose
+    /// variant is chosen at run time ([`AnyModifier`](crate::AnyModifier)): the kernel and
+    /// [`Chain`] call [`modify`](CovarianceModifier::modify) only when `MODIFIES && modifies()`.
+    /// Default: `MODIFIES` (so it folds at compile time). Must be `false` only when `modify` is a
+    /// no-op for this value.
+    #[inline(always)]
+    fn modifies(&self) -> bool {
+        Self::MODIFIES
+    }
 
     /// Validates the parameters for this form, `dt` and size, and precomputes constants and scratch.
     fn bind(&mut self, setup: &Setup<'_, T, Np>) -> Result<(), FdiError>;
@@ -290,7 +301,7 @@ impl<A, B> Chain<A, B> {
         A: CovarianceModifier<T, Np>,
         B: CovarianceModifier<T, Np>,
     {
-        !A::MODIFIES && self.0.scaling() == Scaling::None
+        !(A::MODIFIES && self.0.modifies()) && self.0.scaling() == Scaling::None
     }
 }
 
@@ -335,7 +346,7 @@ where
         p: &mut PMat<T, Np>,
         ctx: &ModifyCtx<'_, T, Np>,
     ) -> Result<Activity, FdiError> {
-        let a = if A::MODIFIES {
+        let a = if A::MODIFIES && self.0.modifies() {
             self.0.modify(p, ctx)?
         } else {
             Activity::NONE
@@ -343,7 +354,7 @@ where
         if !self.b_fused() {
             self.1.scaling().apply_all(p.as_mut_slice());
         }
-        let b = if B::MODIFIES {
+        let b = if B::MODIFIES && self.1.modifies() {
             self.1.modify(p, ctx)?
         } else {
             Activity::NONE

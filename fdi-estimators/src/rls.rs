@@ -353,7 +353,7 @@ where
             return Err(Failure::Pd(linalg::min_diag(pn.as_slice(), n).to_f64()));
         }
 
-        let activity = if C::MODIFIES {
+        let activity = if C::MODIFIES && self.modifier.modifies() {
             let ctx = ModifyCtx {
                 k: reg.k,
                 updates: self.counters.updates,

@@ -34,6 +34,16 @@ impl<T: Real> ConstantTrace<T> {
             c2: T::lit(floor),
         }
     }
+
+    /// The trace c1 that P is rescaled to.
+    pub fn trace(&self) -> f64 {
+        self.trace
+    }
+
+    /// The floor c2 added to the diagonal.
+    pub fn floor(&self) -> f64 {
+        self.floor
+    }
 }
 
 impl<T: Real, Np: Dim> CovarianceModifier<T, Np> for ConstantTrace<T>

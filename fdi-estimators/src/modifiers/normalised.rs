@@ -31,6 +31,11 @@ impl<T: Real> Normalised<T> {
             mu_t: T::lit(mu),
         }
     }
+
+    /// The weight μ.
+    pub fn mu(&self) -> f64 {
+        self.mu
+    }
 }
 
 impl<T: Real, Np: Dim> CovarianceModifier<T, Np> for Normalised<T>
