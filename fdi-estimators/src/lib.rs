@@ -8,6 +8,7 @@
 //! | [`Rls<T, Np, F, C>`](Rls) | one kernel: form `F` = [`Delta`](fdi_traits::Delta) (hybrid delta RLS, paper eq. 12, SPEC 4.1) or [`Shift`](fdi_traits::Shift) (SPEC 4.2); covariance modification `C` |
 //! | [`DeltaRls`], [`ShiftRls`] | aliases with [`ExpForgetting`] as the default `C` |
 //! | [`UdRls<T, Np, F>`](UdRls) | Bierman U-D factorised update with exponential forgetting |
+//! | [`AnyRls<T, Np, F>`](AnyRls) | either of the two, chosen at run time; the kernel's modifier is an [`AnyModifier`] (every built-in modification, and chains of them, behind one enum; bit-identical to the static types) |
 //! | [`batch`] (feature `std`) | faer QR batch least squares, the reference for the tests |
 //!
 //! Update forms: [`UpdateForm::Symmetric`] (default; one triangle computed, then mirrored, so P is
@@ -20,7 +21,7 @@
 //! [`ConstantTrace`], [`Resetting`], [`TraceBounds`], [`EigenvalueBounds`], [`Directional`]
 //! (directional forgetting), [`NoModification`]. See [`modifiers`] for sources and valid ranges.
 //!
-//! [`shift_equivalent`] maps a delta configuration to the shift configuration with the same θ̂
+//! [`shift_equivalent`] (and, for any built-in modifier, [`AnyModifier::shift_equivalent`]) maps a delta configuration to the shift configuration with the same θ̂
 //! sequence (λz = 1 − dt·λ, P_shift = (dt·λz/Γ)·P_delta, SPEC 4.2), so an application can offer
 //! `form = delta | shift` from the same scenario numbers.
 //!
@@ -97,6 +98,12 @@
 //! ## no_std
 //! With `default-features = false` the crate is `no_std` + `alloc` (nalgebra with `libm`); the
 //! [`batch`] reference (faer) needs `std`.
+//!
+//! ## serde
+//! The feature `serde` (no_std-compatible) derives `Serialize`/`Deserialize` in snake_case on the
+//! plain configuration enums [`UpdateForm`] (`"symmetric"`, `"naive"`, `"naive_row"`), [`PdPolicy`]
+//! (`"error"`, `"repair"`) and [`Forgetting`] (`"none"`, `{ rate = 20.0 }`, `{ factor = 0.98 }`).
+//! The generic matrix-carrying types (configurations, modifiers) have no serde form.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![allow(non_snake_case)]
 // Validation is written as `!(x > lo)` on purpose: a NaN must fail every range check.
@@ -104,17 +111,20 @@
 
 extern crate alloc;
 
+mod any;
 #[cfg(feature = "std")]
 pub mod batch;
 mod config;
 mod equivalence;
 mod form;
+mod guard;
 mod linalg;
 pub mod modifier;
 pub mod modifiers;
 mod rls;
 mod ud;
 
+pub use any::{AnyModifier, AnyRls, AnyShiftEquivalent, DeltaAnyRls, ShiftAnyRls};
 pub use config::{PdPolicy, RlsConfig, UpdateForm, scaled_p0};
 pub use equivalence::{ShiftEquivalent, shift_equivalent};
 pub use form::{RlsForm, form_name};
