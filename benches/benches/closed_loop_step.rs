@@ -17,30 +17,34 @@ use std::hint::black_box;
 use criterion::{
     BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main, measurement::WallTime,
 };
-use fdi::detector::Source;
+use fdi::calibration::nominal_bank;
+use fdi::detector::{Detector, Source};
+use fdi::engine::{DetectorVisitor, visit_detector};
 use fdi::error::AppError;
-use fdi::pipeline::{Factory, Job, dispatch, test_specs};
-use fdi::scenario::Scenario;
+use fdi::experiment::Experiment;
+use fdi::plugins::{BuiltinEstimators, BuiltinStructures};
+use fdi::registry::Scalar;
 use fdi::sim::{RunKind, SimSource};
-use fdi::traits::{ModelStructure, ParamAlloc};
+use fdi::traits::{Estimator, ModelStructure, ParamAlloc};
 use fdi_benches::{BATCH, FORMS, SCALARS, WARM, form_name, scalar_name, scenario};
 use nalgebra::DefaultAllocator;
 
-struct Bench<'g, 'c> {
+struct Bench<'g, 'c, 'e> {
     group: &'g mut BenchmarkGroup<'c, WallTime>,
     id: String,
-    sc: Scenario,
+    exp: &'e Experiment,
 }
 
-impl Job for Bench<'_, '_> {
+impl DetectorVisitor for Bench<'_, '_, '_> {
     type Output = ();
-    fn run<F: Factory>(self, f: &F) -> Result<(), AppError>
+    fn visit<M, E>(self, mut det: Detector<M, E>) -> Result<(), AppError>
     where
-        DefaultAllocator: ParamAlloc<<F::M as ModelStructure>::Np>,
+        M: ModelStructure + 'static,
+        M::T: Scalar,
+        E: Estimator<T = M::T, Np = M::Np> + 'static,
+        DefaultAllocator: ParamAlloc<M::Np>,
     {
-        let specs = test_specs(&self.sc, 3)?;
-        let mut det = f.make(&specs)?;
-        let mut src = SimSource::new(&self.sc, 0, RunKind::Null)?;
+        let mut src = SimSource::new(self.exp, 0, RunKind::Null)?;
         for k in 0..WARM {
             let s = src.next(k)?;
             det.step(k, s.u, s.y)?;
@@ -66,8 +70,8 @@ fn benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("closed_loop_step");
     group.throughput(Throughput::Elements(BATCH as u64));
     {
-        let sc = scenario(FORMS[0], SCALARS[0]);
-        let mut src = SimSource::new(&sc, 0, RunKind::Null).expect("the reference loop builds");
+        let exp = scenario(FORMS[0], SCALARS[0]);
+        let mut src = SimSource::new(&exp, 0, RunKind::Null).expect("the reference loop builds");
         let mut k = 0u64;
         while k < WARM {
             src.next(k).expect("stable");
@@ -87,13 +91,18 @@ fn benches(c: &mut Criterion) {
     }
     for scalar in SCALARS {
         for form in FORMS {
-            let sc = scenario(form, scalar);
+            let exp = scenario(form, scalar);
             let job = Bench {
                 group: &mut group,
                 id: format!("{}/{}/paper", form_name(form), scalar_name(scalar)),
-                sc: sc.clone(),
+                exp: &exp,
             };
-            dispatch(&sc, job).expect("the reference detector builds");
+            visit_detector::<BuiltinStructures, BuiltinEstimators, _>(
+                &exp.model,
+                &nominal_bank(&exp),
+                job,
+            )
+            .expect("the reference detector builds");
         }
     }
     group.finish();

@@ -4,8 +4,8 @@
 //! scenario (window 100, reference window [0.5, 1.0) s) — through `fdi::detector::Detector::step`,
 //! the application's per-sample path (including the f64 → scalar conversion at the ADC boundary).
 //!
-//! The detector comes from `fdi::pipeline::dispatch` (the same monomorphised factory `fdi run`
-//! uses). Input: a fault-free closed-loop record of the `paper` plant (f64, fixed seed), simulated
+//! The detector comes from `fdi::engine::visit_detector` (the one construction path `fdi run`
+//! uses: the same monomorphised type). Input: a fault-free closed-loop record of the `paper` plant (f64, fixed seed), simulated
 //! outside the timed closure. The detector is first run over the first `WARM` = 12 000 samples, past
 //! the reference window, so the timed samples take the monitoring path (every test computes its
 //! statistic). Each iteration then processes 1000 samples, cycling through the next 2¹⁶ of the
@@ -23,8 +23,12 @@ use std::hint::black_box;
 use criterion::{
     BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main, measurement::WallTime,
 };
+use fdi::calibration::nominal_bank;
+use fdi::detector::Detector;
+use fdi::engine::{DetectorVisitor, visit_detector};
 use fdi::error::AppError;
-use fdi::pipeline::{Factory, Job, dispatch, test_specs};
+use fdi::plugins::{BuiltinEstimators, BuiltinStructures};
+use fdi::registry::Scalar;
 use fdi::traits::{Estimator, ModelStructure, ParamAlloc, Real};
 use fdi_benches::{BATCH, CYCLE, FORMS, SCALARS, WARM, form_name, record, scalar_name, scenario};
 use nalgebra::DefaultAllocator;
@@ -32,45 +36,44 @@ use nalgebra::DefaultAllocator;
 struct Bench<'g, 'c> {
     group: &'g mut BenchmarkGroup<'c, WallTime>,
     id: String,
-    specs: Vec<fdi::residual::TestSpec>,
+    /// Time the structure's `regress` and the estimator's `update` alone (no detector around them).
+    split: bool,
     u: &'g [f64],
     y: &'g [f64],
 }
 
-impl Job for Bench<'_, '_> {
+impl DetectorVisitor for Bench<'_, '_> {
     type Output = ();
-    fn run<F: Factory>(self, f: &F) -> Result<(), AppError>
+    fn visit<M, E>(self, mut det: Detector<M, E>) -> Result<(), AppError>
     where
-        DefaultAllocator: ParamAlloc<<F::M as ModelStructure>::Np>,
+        M: ModelStructure + 'static,
+        M::T: Scalar,
+        E: Estimator<T = M::T, Np = M::Np> + 'static,
+        DefaultAllocator: ParamAlloc<M::Np>,
     {
-        let mut det = f.make(&self.specs)?;
-        if self.specs.is_empty() {
-            // The split: structure + estimator alone, without the detector around them.
-            let model = det.model().clone();
-            let mut est = det.estimator().clone();
-            let mut st = model.init_state();
-            let lit = <<F::M as ModelStructure>::T as Real>::lit;
+        if self.split {
+            let (model, st, est) = det.parts_mut();
+            let lit = <M::T as Real>::lit;
             for k in 0..WARM {
                 let i = k as usize;
-                let reg = model.regress(&mut st, k, lit(self.u[i]), lit(self.y[i]));
+                let reg = model.regress(st, k, lit(self.u[i]), lit(self.y[i]));
                 est.update(&reg)?;
             }
             let (u, y) = (self.u, self.y);
             let mut k = WARM;
-            let id = self.id.replace("-no-tests", "-regress-update");
-            self.group.bench_function(id, |b| {
+            self.group.bench_function(self.id, |b| {
                 b.iter(|| {
                     let mut acc = 0.0;
                     for _ in 0..BATCH {
                         let i = WARM as usize + (k - WARM) as usize % CYCLE;
-                        let reg =
-                            model.regress(&mut st, k, lit(black_box(u[i])), lit(black_box(y[i])));
+                        let reg = model.regress(st, k, lit(black_box(u[i])), lit(black_box(y[i])));
                         acc += est.update(&reg).expect("fault-free record").error.to_f64();
                         k += 1;
                     }
                     black_box(acc)
                 })
             });
+            return Ok(());
         }
         for k in 0..WARM {
             let i = k as usize;
@@ -103,17 +106,21 @@ fn benches(c: &mut Criterion) {
     group.throughput(Throughput::Elements(BATCH as u64));
     for scalar in SCALARS {
         for form in FORMS {
-            let sc = scenario(form, scalar);
-            let specs = test_specs(&sc, 3).expect("default tests are valid");
-            for (suffix, specs) in [("", specs), ("-no-tests", Vec::new())] {
+            let exp = scenario(form, scalar);
+            for (suffix, bank, split) in [
+                ("", nominal_bank(&exp), false),
+                ("-no-tests", Vec::new(), false),
+                ("-regress-update", Vec::new(), true),
+            ] {
                 let job = Bench {
                     group: &mut group,
                     id: format!("{}/{}/paper2{suffix}", form_name(form), scalar_name(scalar)),
-                    specs,
+                    split,
                     u: &u,
                     y: &y,
                 };
-                dispatch(&sc, job).expect("the reference detector builds");
+                visit_detector::<BuiltinStructures, BuiltinEstimators, _>(&exp.model, &bank, job)
+                    .expect("the reference detector builds");
             }
         }
     }

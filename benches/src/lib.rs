@@ -7,14 +7,15 @@
 //! Everything here is built outside the timed closures; seeds are fixed.
 //!
 //! ```
-//! use fdi::scenario::{FormName, ScalarName};
+//! use fdi::engine::{FormName, ScalarName};
 //! use fdi_benches::{gaussian, record, scenario, form_name, scalar_name, WARM};
 //!
-//! let sc = scenario(FormName::Shift, ScalarName::F32);
-//! assert_eq!((form_name(sc.estimator.form), scalar_name(sc.estimator.scalar)), ("shift", "f32"));
-//! // The window tests only compute statistics after the reference window [0.5, 1.0) s.
-//! assert!(WARM >= sc.sample(sc.tests.reference_end) + sc.tests.window as u64);
-//! let (u, y) = record(&sc, 500).unwrap();          // fault-free closed loop, f64
+//! let exp = scenario(FormName::Shift, ScalarName::F32);
+//! assert_eq!((form_name(exp.model.form), scalar_name(exp.model.scalar)), ("shift", "f32"));
+//! // The window tests only compute statistics after the reference window [0.5, 1.0) s and one
+//! // window of 100 samples.
+//! assert!(WARM >= exp.monitor_start + 100);
+//! let (u, y) = record(&exp, 500).unwrap();          // fault-free closed loop, f64
 //! assert_eq!((u.len(), y.len()), (500, 500));
 //! assert!(y.iter().all(|v| v.abs() < 1e-3));        // the loop holds the gap
 //! let g = gaussian(1000, 7);
@@ -24,8 +25,10 @@
 //! ```
 
 use fdi::detector::Source;
+use fdi::engine::{FormName, ScalarName};
 use fdi::error::AppError;
-use fdi::scenario::{FormName, ScalarName, Scenario};
+use fdi::experiment::{Experiment, Overrides};
+use fdi::scenario::Scenario;
 use fdi::sim::{RunKind, SimSource};
 
 /// Samples per timed iteration of the per-sample benches. With 1000, criterion's time per
@@ -67,17 +70,21 @@ pub fn scalar_name(s: ScalarName) -> &'static str {
 /// The reference scenario (SPEC 7: `paper` plant, dt = 0.1 ms, `paper2`, η = 300, λ = 5 s⁻¹,
 /// χ²/Fisher/Student windows of 100 samples, reference window [0.5, 1.0) s) with the given form and
 /// scalar.
-pub fn scenario(form: FormName, scalar: ScalarName) -> Scenario {
-    let mut sc = Scenario::default();
-    sc.estimator.form = form;
-    sc.estimator.scalar = scalar;
-    sc
+pub fn scenario(form: FormName, scalar: ScalarName) -> Experiment {
+    let mut sc = Scenario::default_scenario();
+    let name = |s: &str| toml::Value::String(s.to_string());
+    sc.set("estimator.form", name(form_name(form)))
+        .expect("a table");
+    sc.set("estimator.scalar", name(scalar_name(scalar)))
+        .expect("a table");
+    Experiment::resolve(&fdi::plugins::builtin(), &sc, Overrides::default())
+        .expect("the reference scenario resolves")
 }
 
 /// The first `n` samples (Δv(k), y(k)) of the scenario's fault-free closed loop (run 0 of the
 /// `null` stream of its seed), simulated in f64.
-pub fn record(sc: &Scenario, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppError> {
-    let mut src = SimSource::new(sc, 0, RunKind::Null)?;
+pub fn record(exp: &Experiment, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppError> {
+    let mut src = SimSource::new(exp, 0, RunKind::Null)?;
     let mut u = Vec::with_capacity(n);
     let mut y = Vec::with_capacity(n);
     for k in 0..n as u64 {

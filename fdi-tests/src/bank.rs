@@ -88,13 +88,34 @@ impl TestSpec {
 
     /// Which tails a calibration must estimate: the window tests' configured mode (for the Student
     /// test the t statistic is signed, two-sided means both tails), `Upper` for the sequential and
-    /// parameter tests (non-negative statistics, alarms on large values).
+    /// parameter tests (non-negative statistics, alarms on large values). Exhaustive on purpose: a
+    /// new test must state its region.
     pub fn calibration_mode(&self) -> Mode {
         match self {
             TestSpec::ChiSquare(c) => c.mode,
             TestSpec::Fisher(c) => c.mode,
             TestSpec::Student(c) => c.mode,
-            _ => Mode::Upper,
+            TestSpec::Cusum(_)
+            | TestSpec::CusumVariance(_)
+            | TestSpec::Glr(_)
+            | TestSpec::PageHinkley(_)
+            | TestSpec::ParameterChange(_) => Mode::Upper,
+        }
+    }
+
+    /// True when the test's state depends on its own alarms (it restarts after one), so that a
+    /// calibrated threshold needs a second copy of the test rather than a reclassification of its
+    /// statistic. Exhaustive on purpose.
+    pub fn restarts_after_alarm(&self) -> bool {
+        match self {
+            TestSpec::Cusum(c) => c.restart,
+            TestSpec::CusumVariance(c) => c.restart,
+            TestSpec::PageHinkley(c) => c.restart,
+            TestSpec::Glr(c) => c.restart,
+            TestSpec::ChiSquare(_)
+            | TestSpec::Fisher(_)
+            | TestSpec::Student(_)
+            | TestSpec::ParameterChange(_) => false,
         }
     }
 

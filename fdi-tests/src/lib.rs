@@ -47,6 +47,8 @@
 //!   for a per-sample false-alarm rate or a per-run probability of any false alarm.
 //! * [`metrics`] (std): per-sample / per-run false-alarm rates, detection rate, delay mean / median /
 //!   p90, ARL0, with Clopper–Pearson, Wilson, batch-means and order-statistic intervals; mergeable.
+//! * [`scoring`] (std): exceedance scores, ROC points from per-run scores, the per-sample rate over
+//!   runs with runs as batches.
 //! * [`isolate`] (std): ratios after/before of physical parameters, band and delta-method interval
 //!   rules, fault size, signature matching (SPEC 6).
 //!
@@ -143,6 +145,8 @@ pub mod persist;
 #[cfg(feature = "std")]
 pub mod quantiles;
 mod ring;
+#[cfg(feature = "std")]
+pub mod scoring;
 #[cfg(feature = "std")]
 mod special;
 pub mod window;

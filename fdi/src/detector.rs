@@ -35,15 +35,17 @@ where
     tests: Vec<Box<dyn ResidualTest<M::T>>>,
     decisions: Vec<Decision>,
     model_params: Vec<f64>,
-    phi: PVec<M::T, M::Np>,
+    phi64: Vec<f64>,
+    theta64: Vec<f64>,
     eps: f64,
     missing: u64,
     needs_cov: bool,
 }
 
-/// What one sample produced, borrowed from the detector (valid until the next step).
+/// What one sample produced, borrowed from the detector (valid until the next step). φ and θ̂ are
+/// given as f64 values (exact for both detector scalars), so observers are not generic.
 #[derive(Debug)]
-pub struct StepView<'a, T> {
+pub struct StepView<'a> {
     /// Sample index.
     pub k: u64,
     /// True when the sample was missing (NaN input or output): no estimator update.
@@ -51,9 +53,9 @@ pub struct StepView<'a, T> {
     /// A-priori residual ε(k) (NaN for a missing sample).
     pub eps: f64,
     /// φ(k) used in the update at k.
-    pub phi: &'a [T],
+    pub phi: &'a [f64],
     /// θ̂ after the update at k.
-    pub theta: &'a [T],
+    pub theta: &'a [f64],
     /// Named model parameters after the update at k (structure's `model_names` order).
     pub model: &'a [f64],
     /// Each test's decision at k (bank order).
@@ -71,7 +73,7 @@ where
         let state = model.init_state();
         let n_model = model.info().model_names.len();
         let needs_cov = tests.iter().any(|t| t.needs_covariance());
-        let phi = est.theta().clone() * M::T::lit(0.0);
+        let n = est.theta().len();
         Detector {
             decisions: vec![Decision::Warmup; tests.len()],
             model_params: vec![0.0; n_model],
@@ -79,7 +81,8 @@ where
             state,
             est,
             tests,
-            phi,
+            phi64: vec![0.0; n],
+            theta64: vec![0.0; n],
             eps: f64::NAN,
             missing: 0,
             needs_cov,
@@ -94,6 +97,12 @@ where
     /// The estimator.
     pub fn estimator(&self) -> &E {
         &self.est
+    }
+
+    /// The structure, its filter state and the estimator, for callers that drive the two directly
+    /// (the benches' split of a sample's cost).
+    pub fn parts_mut(&mut self) -> (&M, &mut M::State, &mut E) {
+        (&self.model, &mut self.state, &mut self.est)
     }
 
     /// Current θ̂.
@@ -146,7 +155,7 @@ where
     /// A missing sample (`u` or `y` not finite, e.g. `--nan skip` on recorded data or a sensor
     /// dropout) holds the filters for that sample, skips the estimator update and gives every test an
     /// invalid observation (its state does not change); it is counted.
-    pub fn step(&mut self, k: u64, u: f64, y: f64) -> Result<StepView<'_, M::T>, FdiError> {
+    pub fn step(&mut self, k: u64, u: f64, y: f64) -> Result<StepView<'_>, FdiError> {
         let missing = !(u.is_finite() && y.is_finite());
         if missing {
             self.missing += 1;
@@ -160,7 +169,9 @@ where
         } else {
             self.est.update(&reg)?
         };
-        self.phi = reg.phi;
+        for (o, x) in self.phi64.iter_mut().zip(reg.phi.iter()) {
+            *o = x.to_f64();
+        }
         self.eps = innov.error.to_f64();
         let theta = self.est.theta();
         let cov = if self.needs_cov {
@@ -177,12 +188,15 @@ where
             *d = t.update(&obs);
         }
         self.model.model_parameters(theta, &mut self.model_params);
+        for (o, x) in self.theta64.iter_mut().zip(theta.iter()) {
+            *o = x.to_f64();
+        }
         Ok(StepView {
             k,
             missing,
             eps: self.eps,
-            phi: self.phi.as_slice(),
-            theta: theta.as_slice(),
+            phi: &self.phi64,
+            theta: &self.theta64,
             model: &self.model_params,
             decisions: &self.decisions,
         })
@@ -208,12 +222,10 @@ pub trait Source {
     fn next(&mut self, k: u64) -> Result<Sample, AppError>;
 }
 
-/// Records what a run needs. All methods default to doing nothing.
-pub trait Observer<T> {
+/// Records what a run needs (argmin's observer shape): called after every sample.
+pub trait Observer {
     /// Called after every sample.
-    fn on_step(&mut self, _s: &Sample, _v: &StepView<'_, T>) -> Result<(), AppError> {
-        Ok(())
-    }
+    fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError>;
 }
 
 /// Runs `steps` samples from `src` through `det`, calling every observer after each sample.
@@ -221,7 +233,7 @@ pub fn run<M, E>(
     det: &mut Detector<M, E>,
     src: &mut dyn Source,
     steps: u64,
-    observers: &mut [&mut dyn Observer<M::T>],
+    observers: &mut [&mut dyn Observer],
 ) -> Result<(), AppError>
 where
     M: ModelStructure,
@@ -263,9 +275,4 @@ impl Source for Recorded {
             ))),
         }
     }
-}
-
-/// Converts a `T` slice to f64 values for reports.
-pub fn to_f64<T: Real>(x: &[T]) -> Vec<f64> {
-    x.iter().map(|v| v.to_f64()).collect()
 }

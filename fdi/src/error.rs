@@ -61,6 +61,28 @@ pub enum AppError {
         /// The cause.
         message: String,
     },
+    /// A calibration that could not produce a region (e.g. no statistic was collected because the
+    /// reference window does not end before the run does).
+    #[error("calibration of `{test}`: {message}")]
+    Calibration {
+        /// The residual test.
+        test: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// A failure inside one simulated run, with the run it happened in.
+    #[error("run {run} ({kind}): {source}")]
+    InRun {
+        /// Run index.
+        run: u64,
+        /// `fault`, `null` or `calibration`.
+        kind: &'static str,
+        /// The failure.
+        source: Box<AppError>,
+    },
+    /// A broken invariant of fdi itself (please report it).
+    #[error("internal error (please report): {0}")]
+    Internal(String),
 }
 
 impl AppError {
@@ -72,7 +94,24 @@ impl AppError {
             | AppError::Input { .. }
             | AppError::Usage(_) => 2,
             AppError::Fdi(FdiError::InvalidConfig { .. }) => 2,
-            AppError::Fdi(_) | AppError::Io { .. } | AppError::Plot { .. } => 1,
+            AppError::Calibration { .. } => 2,
+            AppError::InRun { source, .. } => source.exit_code(),
+            AppError::Fdi(_)
+            | AppError::Io { .. }
+            | AppError::Plot { .. }
+            | AppError::Internal(_) => 1,
+        }
+    }
+
+    /// This error, as it happened in run `run` of `kind`.
+    pub fn in_run(self, run: u64, kind: crate::sim::RunKind) -> AppError {
+        match self {
+            e @ AppError::InRun { .. } => e,
+            e => AppError::InRun {
+                run,
+                kind: kind.name(),
+                source: Box::new(e),
+            },
         }
     }
 

@@ -1,70 +1,71 @@
 //! # fdi — fault detection and isolation by recursive estimation in the delta operator
 //!
 //! This crate is the facade and the application of the workspace: it re-exports the building blocks
-//! ([`traits`], [`delta`], [`estimators`], [`residual`], [`plants`]) and adds what turns them into
-//! experiments — scenario files ([`scenario`]), the runner that owns the per-sample loop
-//! ([`detector`]), the dispatch from a scenario to one statically typed detector ([`pipeline`]),
-//! simulated sources ([`sim`]), observers ([`observe`]), reports and figures ([`report`], [`plot`]),
-//! recorded data ([`recorded`]), Monte Carlo studies ([`montecarlo`]), the word-length study
-//! ([`wordlength`]) and the subcommands of the `fdi` binary ([`commands`]).
+//! ([`traits`], [`delta`], [`estimators`], [`residual`], [`plants`]) and turns them into experiments
+//! that any plug-in can join.
 //!
-//! ## The per-sample chain by hand
-//! A `paper2` structure with delta filters, the hybrid delta RLS and the paper's three residual tests,
-//! driven by the reference closed loop (SPEC 3.4, 7):
+//! | layer | modules |
+//! |---|---|
+//! | plug-ins | [`registry`] (one small trait per kind: [`PlantPlugin`], [`StructurePlugin`], [`EstimatorPlugin`], [`TestPlugin`]), [`plugins`] (the built-ins, registered in one place) |
+//! | scenario → experiment | [`scenario`] (the TOML file as written), [`experiment`] (validated and resolved once) |
+//! | the per-sample chain | [`engine`] (type erasure once per experiment), [`detector`] (the runner owns the loop), [`observe`] (observers record), [`sim`] (simulated sources) |
+//! | studies and reports | [`run`] (one run and its outputs), [`calibration`], [`montecarlo`] (studies, merge), [`report`] (typed `summary.json`, figures), [`recorded`], [`wordlength`] |
+//! | the command line | [`commands`] ([`Cli`]: register plug-ins, get every subcommand) |
 //!
+//! Dependencies point down: commands → run / montecarlo / report → engine / detector / observe /
+//! sim → registry; nothing imports the commands.
+//!
+//! ## A scenario, resolved and run
 //! ```
-//! use fdi::detector::{run, Detector};
-//! use fdi::observe::WindowMeans;
+//! use fdi::experiment::{Experiment, Overrides};
+//! use fdi::progress::Progress;
+//! use fdi::run::{run_experiment, Signal};
 //! use fdi::scenario::Scenario;
-//! use fdi::sim::{RunKind, SimSource};
-//! use fdi::delta::structure::{P0Scaling, Paper2, Paper2Config};
-//! use fdi::estimators::{DeltaRls, ExpForgetting, RlsConfig};
-//! use fdi::residual::{build_bank, ChiSquareConfig, FisherConfig, StudentConfig, TestSpec};
-//! use fdi::traits::{Delta, ModelStructure, PMat};
 //!
-//! let mut sc = Scenario::default();          // SPEC 7: paper plant, R and L0 × 1.9 at 1.5 s
-//! sc.run.duration = 2.0;
-//! let model = Paper2::<f64, Delta>::new(Paper2Config::default())?;
-//! let p0 = PMat::from_diagonal(&model.p0_diagonal(&P0Scaling::default())?);
-//! let est = DeltaRls::new(RlsConfig::new(1e-4, p0), ExpForgetting::rate(5.0))?;
-//! let bank = build_bank::<f64>(&[
-//!     TestSpec::ChiSquare(ChiSquareConfig::default()),
-//!     TestSpec::Fisher(FisherConfig::default()),
-//!     TestSpec::Student(StudentConfig::default()),
-//! ])?;
-//! let mut det = Detector::new(model, est, bank);
-//! let mut src = SimSource::new(&sc, 0, RunKind::Fault)?;
-//! let mut means = WindowMeans::new((13_000, 15_000), (18_000, 20_000), 3, 3);
-//! run(&mut det, &mut src, sc.steps(), &mut [&mut means])?;
-//! let (before, after) = (means.model_mean(0).unwrap(), means.model_mean(1).unwrap());
+//! let reg = fdi::plugins::builtin();
+//! let mut sc = Scenario::default_scenario();          // SPEC 7: paper plant, R and L0 × 1.9 at 1.5 s
+//! sc.set_number("run.duration", 2.0)?;
+//! sc.set_number("tests.calibration_runs", 2.0)?;
+//! let exp = Experiment::resolve(&reg, &sc, Overrides::default())?;
+//! let out = std::env::temp_dir().join(format!("fdi-doc-{}", std::process::id()));
+//! let run = run_experiment(&exp, Signal::Simulated, &out, Progress::new(true))?;
 //! // a1 = k_i²/(mR): R × 1.9 → a1/1.9, a relative change of 1 − 1/1.9 ≈ 0.47 (paper: 0.47).
-//! let change = 1.0 - after[1] / before[1];
+//! let change = run.summary.model.relative_change.as_ref().unwrap()["a1"].0;
 //! assert!((change - 0.47).abs() < 0.05, "Δa1/a1 = {change}");
-//! assert_eq!(det.model().info().model_names, ["a0", "a1", "b0"]);
+//! assert_eq!(run.summary.model.names, ["a0", "a1", "b0"]);
+//! assert_eq!(run.summary.isolated, ["R", "L0"]);
+//! std::fs::remove_dir_all(&out)?;
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! ## The same from a scenario
-//! ```no_run
-//! let sc = fdi::scenario::Scenario::default();
-//! let outcome = fdi::commands::run_scenario(&sc, std::path::Path::new("out/reproduce"), false)?;
-//! println!("{}", outcome.summary.table());
-//! # Ok::<(), fdi::error::AppError>(())
-//! ```
+//! ## Your own plug-in, with the whole command line
+//! `docs/adding-a-plant.md`, `docs/adding-a-model-structure.md`, `docs/adding-an-estimator.md` and
+//! `docs/adding-a-residual-test.md` each end with "make it selectable in a scenario"; the
+//! `examples/two-tank` crate adds a plant and a residual test and gets `run`, `montecarlo`, `merge`
+//! and the figures from `fdi::Cli::default().plant::<TwoTank>().test::<Ewma>().main()`.
 
+pub mod calibration;
 pub mod commands;
 pub mod detector;
+pub mod engine;
 pub mod error;
+pub mod experiment;
 pub mod montecarlo;
 pub mod observe;
 pub mod output;
-pub mod pipeline;
 pub mod plot;
+pub mod plugins;
+pub mod progress;
 pub mod recorded;
+pub mod registry;
 pub mod report;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod wordlength;
+
+pub use commands::Cli;
+pub use registry::{EstimatorPlugin, PlantPlugin, StructurePlugin, TestPlugin};
 
 pub use fdi_delta as delta;
 pub use fdi_estimators as estimators;

@@ -1,10 +1,13 @@
-//! Observers: the trajectory CSV writer, window means of the estimates, per-test detection
-//! trackers and the series recorder behind the figures. Each records only what it was built for;
+//! Observers: the trajectory CSV writer, window means of the estimates, per-test detection scoring
+//! (the library's `RunScore`), per-run largest exceedance scores and the series recorder behind the
+//! figures. Each records only what it was built for;
 //! buffers are sized at construction, so nothing allocates per sample.
 
 use std::io::Write;
 
-use fdi_traits::{Bounds, Decision, Real};
+use fdi_tests::metrics::{RunOutcome, RunScore, ScoringConfig};
+use fdi_tests::scoring::exceedance;
+use fdi_traits::{Bounds, Decision};
 
 use crate::detector::{Observer, Sample, StepView};
 use crate::error::AppError;
@@ -100,8 +103,8 @@ impl<W: Write> TrajectoryCsv<W> {
     }
 }
 
-impl<W: Write, T: Real> Observer<T> for TrajectoryCsv<W> {
-    fn on_step(&mut self, s: &Sample, v: &StepView<'_, T>) -> Result<(), AppError> {
+impl<W: Write> Observer for TrajectoryCsv<W> {
+    fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         let o = &mut self.out;
         let io = |e| AppError::io(&self.path, e);
         write!(
@@ -116,7 +119,7 @@ impl<W: Write, T: Real> Observer<T> for TrajectoryCsv<W> {
         )
         .map_err(io)?;
         for x in v.phi.iter().chain(v.theta.iter()) {
-            write!(o, ",{}", x.to_f64()).map_err(io)?;
+            write!(o, ",{x}").map_err(io)?;
         }
         for x in v.model {
             write!(o, ",{x}").map_err(io)?;
@@ -178,8 +181,8 @@ impl WindowMeans {
     }
 }
 
-impl<T: Real> Observer<T> for WindowMeans {
-    fn on_step(&mut self, _s: &Sample, v: &StepView<'_, T>) -> Result<(), AppError> {
+impl Observer for WindowMeans {
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.missing {
             return Ok(());
         }
@@ -187,7 +190,7 @@ impl<T: Real> Observer<T> for WindowMeans {
             if v.k >= lo && v.k < hi {
                 self.count[w] += 1;
                 for (s, x) in self.theta_sum[w].iter_mut().zip(v.theta) {
-                    *s += x.to_f64();
+                    *s += *x;
                 }
                 for (s, x) in self.model_sum[w].iter_mut().zip(v.model) {
                     *s += *x;
@@ -198,86 +201,104 @@ impl<T: Real> Observer<T> for WindowMeans {
     }
 }
 
-/// Detection bookkeeping of one test under one acceptance region.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct DetectionCounts {
-    /// Decisions with a statistic in the monitoring period before the fault.
-    pub decisions_before: u64,
-    /// Alarms among them (false alarms).
-    pub alarms_before: u64,
-    /// First alarm at or after the fault sample, within the horizon.
-    pub first_alarm_after: Option<u64>,
-}
-
-impl DetectionCounts {
-    /// Per-sample false-alarm rate before the fault.
-    pub fn false_alarm_rate(&self) -> f64 {
-        if self.decisions_before == 0 {
-            f64::NAN
-        } else {
-            self.alarms_before as f64 / self.decisions_before as f64
-        }
-    }
-}
-
-/// Tracks every nominal test of a bank: false alarms in `[monitor_start, fault)`, first alarm in
-/// `[fault, fault + horizon)`, for the test itself and for its calibrated twin (`twins[i]`, the bank
-/// index of the copy with the calibrated threshold).
+/// Scores every nominal test of a bank with [`fdi_tests::metrics::RunScore`] (false alarms in
+/// `[monitor_start, fault)`, the first alarm in `[fault, fault + horizon)`), for the test itself and
+/// for its calibrated threshold (`twins[i]`).
 #[derive(Clone, Debug)]
 pub struct DetectionTracker {
-    monitor_start: u64,
-    fault: Option<u64>,
-    horizon_end: u64,
     twins: Vec<Twin>,
-    /// Per test: nominal counts.
-    pub nominal: Vec<DetectionCounts>,
-    /// Per test: calibrated counts (meaningful where a calibrated region exists).
-    pub calibrated_counts: Vec<DetectionCounts>,
+    nominal: Vec<RunScore>,
+    calibrated: Vec<RunScore>,
+}
+
+/// One test's scored run under its nominal and (if any) calibrated threshold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TestOutcome {
+    /// Under the nominal threshold.
+    pub nominal: RunOutcome,
+    /// Under the calibrated threshold.
+    pub calibrated: Option<RunOutcome>,
 }
 
 impl DetectionTracker {
     /// `fault = None` for a fault-free run (the whole monitoring period counts as "before").
     pub fn new(monitor_start: u64, fault: Option<u64>, horizon: u64, twins: Vec<Twin>) -> Self {
+        let cfg = ScoringConfig {
+            monitor_start,
+            fault_at: fault,
+            horizon,
+            batch_len: 1,
+        };
         let n = twins.len();
         DetectionTracker {
-            monitor_start,
-            fault,
-            horizon_end: fault.map(|f| f + horizon).unwrap_or(u64::MAX),
             twins,
-            nominal: vec![DetectionCounts::default(); n],
-            calibrated_counts: vec![DetectionCounts::default(); n],
+            nominal: vec![RunScore::new(cfg); n],
+            calibrated: vec![RunScore::new(cfg); n],
         }
     }
 
-    fn count(&self, c: &mut DetectionCounts, k: u64, alarm: bool) {
-        let before = self.fault.is_none_or(|f| k < f);
-        if before {
-            c.decisions_before += 1;
-            c.alarms_before += alarm as u64;
-        } else if alarm && c.first_alarm_after.is_none() && k < self.horizon_end {
-            c.first_alarm_after = Some(k);
+    /// The outcomes, test by test.
+    pub fn finish(self) -> Vec<TestOutcome> {
+        self.nominal
+            .into_iter()
+            .zip(self.calibrated)
+            .zip(self.twins)
+            .map(|((n, c), t)| TestOutcome {
+                nominal: n.finish(),
+                calibrated: t.is_some().then(|| c.finish()),
+            })
+            .collect()
+    }
+}
+
+impl Observer for DetectionTracker {
+    #[inline]
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        for i in 0..self.twins.len() {
+            let d = &v.decisions[i];
+            self.nominal[i].observe(v.k, d);
+            if let Some(c) = self.twins[i].decision(d, v.decisions) {
+                self.calibrated[i].observe(v.k, &c);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Per-test largest exceedance score ([`fdi_tests::scoring::exceedance`]) over `[from, to)`.
+#[derive(Clone, Debug)]
+pub struct ScoreTracker {
+    from: u64,
+    to: u64,
+    /// Per nominal test: the largest score (−∞ when none was seen).
+    pub max: Vec<f64>,
+}
+
+impl ScoreTracker {
+    /// Tracks the first `n` tests of the bank over `[from, to)`.
+    pub fn new(from: u64, to: u64, n: usize) -> Self {
+        ScoreTracker {
+            from,
+            to,
+            max: vec![f64::NEG_INFINITY; n],
         }
     }
 }
 
-impl<T: Real> Observer<T> for DetectionTracker {
-    fn on_step(&mut self, _s: &Sample, v: &StepView<'_, T>) -> Result<(), AppError> {
-        if v.k < self.monitor_start {
+impl Observer for ScoreTracker {
+    #[inline]
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        if v.k < self.from || v.k >= self.to {
             return Ok(());
         }
-        for i in 0..self.twins.len() {
-            let d = &v.decisions[i];
-            if d.statistic().is_some() {
-                let mut c = self.nominal[i];
-                self.count(&mut c, v.k, d.is_alarm());
-                self.nominal[i] = c;
-            }
-            if let Some(d) = self.twins[i].decision(d, v.decisions)
-                && d.statistic().is_some()
+        for (m, d) in self.max.iter_mut().zip(v.decisions) {
+            if let Decision::NoFault { statistic, bounds } | Decision::Alarm { statistic, bounds } =
+                d
             {
-                let mut c = self.calibrated_counts[i];
-                self.count(&mut c, v.k, d.is_alarm());
-                self.calibrated_counts[i] = c;
+                let s = exceedance(*statistic, bounds);
+                if s > *m {
+                    *m = s;
+                }
             }
         }
         Ok(())
@@ -325,8 +346,8 @@ impl SeriesRecorder {
     }
 }
 
-impl<T: Real> Observer<T> for SeriesRecorder {
-    fn on_step(&mut self, s: &Sample, v: &StepView<'_, T>) -> Result<(), AppError> {
+impl Observer for SeriesRecorder {
+    fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         for (b, d) in self.bounds.iter_mut().zip(v.decisions) {
             if let Decision::NoFault { bounds, .. } | Decision::Alarm { bounds, .. } = d {
                 *b = Some(*bounds);
@@ -374,8 +395,8 @@ impl CalibrationCollector {
     }
 }
 
-impl<T: Real> Observer<T> for CalibrationCollector {
-    fn on_step(&mut self, _s: &Sample, v: &StepView<'_, T>) -> Result<(), AppError> {
+impl Observer for CalibrationCollector {
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.k >= self.monitor_start {
             for (c, d) in self.calibrators.iter_mut().zip(v.decisions) {
                 c.push_decision(d);

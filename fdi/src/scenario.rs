@@ -1,251 +1,270 @@
-//! Scenario files: everything one experiment needs, as TOML (SPEC 7).
+//! Scenario files: what one experiment is, as TOML (SPEC 7) — the raw form, before resolution.
 //!
-//! Every section and key is optional; what is left out takes the default of the paper's experiment
-//! (`fdi scenario --print-default` prints it with comments, and `docs/scenario-format.md` documents
-//! every key). Unknown keys are errors naming the file, the line and the key; values are checked in
-//! [`Scenario::validate`] with messages that name the key and the allowed range.
+//! The application owns a few sections (`[run]`, `[noise]`, `[excitation]`, `[fault]`, `[tests]`'s
+//! common keys, `[report]`, `[sweep]`); everything a plug-in owns lives in the plug-in's own table,
+//! chosen by a `kind` key:
+//!
+//! ```toml
+//! [plant]
+//! kind = "mlv"                 # a registered plant
+//! [plant.mlv]                  # the MLV's own table
+//! variant = "paper"
+//!
+//! [structure]
+//! kind = "paper2"
+//! [estimator]
+//! kind = "rls"
+//! form = "delta"
+//! [estimator.rls.forgetting]
+//! lambda = 5.0
+//!
+//! [fault]
+//! onset = 1.5                  # default onset of every event
+//! [fault.R]                    # a parameter fault: the plant's parameter R
+//! factor = 1.9
+//!
+//! [tests]
+//! enabled = ["chi2", "student"]
+//! [tests.chi2]                 # the χ² test's own knobs
+//! window = 100
+//! ```
+//!
+//! Every key is optional; `fdi scenario --print-default` prints the defaults with comments and
+//! `fdi plugins` lists every registered plug-in's table. Syntax errors and unknown or mistyped keys
+//! name the file, the line and the dotted key; a key of the first scenario format names its
+//! replacement. Values are validated once, by [`crate::experiment::Experiment::resolve`].
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::engine::{FormName, ScalarName};
 use crate::error::AppError;
 
-/// A complete experiment description.
+/// A scenario file as written: the TOML document and where it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The document.
+    pub doc: toml::Table,
+    /// The source text (for line numbers in messages); empty for documents built in code.
+    pub text: String,
+    /// The file name (or another origin, e.g. `default scenario`).
+    pub origin: String,
+}
+
+/// The typed view of a scenario document.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct Scenario {
-    /// The simulated plant.
-    pub plant: PlantSection,
-    /// Run length and seed.
+pub struct ScenarioFile {
+    /// `[run]`: sampling period, length, seed.
     pub run: RunSection,
-    /// The fault to inject.
-    pub fault: FaultSection,
-    /// Measurement noise.
-    pub noise: NoiseSection,
-    /// Excitation added to the controller output.
-    pub excitation: ExcitationSection,
-    /// Reference controller gains (SPEC 2.3).
-    pub controller: ControllerSection,
-    /// Model structure and estimator.
+    /// `[plant]`: the simulated plant (`kind`) and the plug-ins' tables.
+    pub plant: KindSection,
+    /// `[structure]`: the identification model structure.
+    pub structure: KindSection,
+    /// `[estimator]`: the recursive estimator, its form and word length.
     pub estimator: EstimatorSection,
-    /// Residual tests, reference window and calibration.
+    /// `[fault]`: the fault events.
+    pub fault: FaultSection,
+    /// `[noise]`: measurement noise.
+    pub noise: NoiseSection,
+    /// `[excitation]`: the excitation signal w(k).
+    pub excitation: ExcitationSection,
+    /// `[tests]`: residual tests, reference window, calibration.
     pub tests: TestsSection,
-    /// Windows and bands used in the report (estimates before/after, isolation).
+    /// `[report]`: estimate windows and the isolation band.
     pub report: ReportSection,
-    /// Parameter sweeps for Monte Carlo studies.
+    /// `[sweep]`: swept keys of a Monte Carlo study.
     pub sweep: Option<SweepSection>,
-}
-
-/// Plant variant names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PlantVariant {
-    /// The paper's modified transfer function, eq. 28.
-    Paper,
-    /// The exact small-signal model, eqs. 22–24.
-    Linearised,
-    /// The nonlinear model, eqs. 19–21 (RK4).
-    Nonlinear,
-    /// The second plant: a DC motor (open loop, stable).
-    DcMotor,
-}
-
-impl PlantVariant {
-    /// Name as written in scenario files.
-    pub fn name(self) -> &'static str {
-        match self {
-            PlantVariant::Paper => "paper",
-            PlantVariant::Linearised => "linearised",
-            PlantVariant::Nonlinear => "nonlinear",
-            PlantVariant::DcMotor => "dc_motor",
-        }
-    }
-}
-
-/// `[plant]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PlantSection {
-    /// `paper` | `linearised` | `nonlinear` | `dc_motor`.
-    pub variant: PlantVariant,
-    /// Sampling period, s.
-    pub dt: f64,
-    /// RK4 sub-steps per sample (nonlinear variant).
-    pub nsub: u32,
-    /// Nonlinear variant: the operating voltage v0 follows an R fault (v0' = R' i0).
-    pub v0_tracks: bool,
-    /// MLV constants (paper, section 4).
-    pub mlv: MlvSection,
-    /// DC-motor constants.
-    pub dc_motor: DcMotorSection,
-}
-
-impl Default for PlantSection {
-    fn default() -> Self {
-        PlantSection {
-            variant: PlantVariant::Paper,
-            dt: 1e-4,
-            nsub: 4,
-            v0_tracks: true,
-            mlv: MlvSection::default(),
-            dc_motor: DcMotorSection::default(),
-        }
-    }
-}
-
-/// `[plant.mlv]`: the paper's constants.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-#[allow(non_snake_case)]
-pub struct MlvSection {
-    /// Force/current coefficient k_i, N/A.
-    pub ki: f64,
-    /// Force/gap coefficient k_z, N/m.
-    pub kz: f64,
-    /// Mass, kg.
-    pub m: f64,
-    /// Coil resistance, Ω.
-    pub R: f64,
-    /// Coil inductance at the operating point, H.
-    pub L0: f64,
-    /// Operating current, A.
-    pub i0: f64,
-    /// Operating gap, m.
-    pub z0: f64,
-}
-
-impl Default for MlvSection {
-    fn default() -> Self {
-        MlvSection {
-            ki: 44.0,
-            kz: 58_000.0,
-            m: 3.0,
-            R: 7.0,
-            L0: 0.033,
-            i0: 2.0,
-            z0: 1.5e-3,
-        }
-    }
-}
-
-/// `[plant.dc_motor]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-#[allow(non_snake_case)]
-pub struct DcMotorSection {
-    /// Armature resistance, Ω.
-    pub R: f64,
-    /// Armature inductance, H.
-    pub L: f64,
-    /// Rotor inertia, kg m².
-    pub J: f64,
-    /// Viscous friction, N m s.
-    pub b: f64,
-    /// Torque / back-EMF constant, N m/A = V s.
-    pub K: f64,
-}
-
-impl Default for DcMotorSection {
-    fn default() -> Self {
-        DcMotorSection {
-            R: 1.0,
-            L: 0.5,
-            J: 0.01,
-            b: 0.1,
-            K: 0.01,
-        }
-    }
 }
 
 /// `[run]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunSection {
+    /// Sampling period T, s.
+    pub dt: f64,
     /// Run length, s.
     pub duration: f64,
-    /// Master seed (noise, excitation noise; Monte Carlo run seeds derive from it).
+    /// Master seed (Monte Carlo run seeds derive from it).
     pub seed: u64,
 }
 
 impl Default for RunSection {
     fn default() -> Self {
         RunSection {
+            dt: 1e-4,
             duration: 3.0,
             seed: 1,
         }
     }
 }
 
-/// Fault shape names.
+/// A section that picks a plug-in by `kind` and holds plug-in tables by name.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KindSection {
+    /// The chosen plug-in (empty: the default — `mlv` for the plant, the plant's own structure).
+    #[serde(default)]
+    pub kind: String,
+    /// Plug-in tables, by plug-in name (only the chosen one is read).
+    #[serde(flatten)]
+    pub tables: BTreeMap<String, toml::Table>,
+}
+
+/// `[estimator]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EstimatorSection {
+    /// The chosen estimator plug-in.
+    #[serde(default = "default_estimator")]
+    pub kind: String,
+    /// Operator form of the filters and the estimator.
+    #[serde(default = "default_form")]
+    pub form: FormName,
+    /// The detector's word length.
+    #[serde(default = "default_scalar")]
+    pub scalar: ScalarName,
+    /// Estimator tables by plug-in name.
+    #[serde(flatten)]
+    pub tables: BTreeMap<String, toml::Table>,
+}
+
+fn default_estimator() -> String {
+    "rls".into()
+}
+fn default_form() -> FormName {
+    FormName::Delta
+}
+fn default_scalar() -> ScalarName {
+    ScalarName::F64
+}
+
+impl Default for EstimatorSection {
+    fn default() -> Self {
+        EstimatorSection {
+            kind: default_estimator(),
+            form: default_form(),
+            scalar: default_scalar(),
+            tables: BTreeMap::new(),
+        }
+    }
+}
+
+/// Fault shapes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ShapeName {
-    /// Full size at the fault time.
+    /// Full size from the onset.
     Step,
-    /// Linear growth over `ramp_duration`.
+    /// Linear growth over `duration` s.
     Ramp,
     /// On for `on` s, off for `off` s, repeating.
     Intermittent,
 }
 
-/// `[fault]`: parameter faults (and optional sensor faults) from `time` on.
+/// `[fault]`: defaults for the events, and the events by name (absent: the paper's fault, see
+/// [`FaultSection::default`]): a plant parameter
+/// (`[fault.R] factor = 1.9`) or a sensor fault (`[fault.sensor_bias] value = …`,
+/// `[fault.sensor_drift] rate = …`, `[fault.sensor_stuck]`, `[fault.sensor_dropout]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
 pub struct FaultSection {
-    /// Onset, s. The step k → k+1 uses the faulty parameters from k_f = round(time/dt).
-    pub time: f64,
-    /// R → R_factor·R (MLV and DC motor). 1 = no fault.
-    #[serde(rename = "R_factor")]
-    pub r_factor: f64,
-    /// L0 → L0_factor·L0 (MLV). 1 = no fault.
-    #[serde(rename = "L0_factor")]
-    pub l0_factor: f64,
-    /// b → b_factor·b (DC motor friction). 1 = no fault.
-    pub b_factor: f64,
-    /// `step` | `ramp` | `intermittent`.
+    /// Default onset of every event, s.
+    #[serde(default = "default_onset")]
+    pub onset: f64,
+    /// Default shape of every event.
+    #[serde(default = "default_shape")]
     pub shape: ShapeName,
-    /// Ramp: time to full size, s.
-    pub ramp_duration: f64,
-    /// Intermittent: active time per cycle, s.
+    /// Default ramp duration, s.
+    #[serde(default = "default_ramp")]
+    pub duration: f64,
+    /// Default intermittent on-time, s.
+    #[serde(default = "default_on")]
     pub on: f64,
-    /// Intermittent: inactive time per cycle, s.
+    /// Default intermittent off-time, s.
+    #[serde(default = "default_on")]
     pub off: f64,
-    /// Additive bias on the measured output from `time` on (output units; 0 = none).
-    pub sensor_bias: f64,
-    /// Drift of the measured output from `time` on (output units per s; 0 = none).
-    pub sensor_drift: f64,
+    /// The events, by parameter or sensor-fault name.
+    #[serde(flatten)]
+    pub events: BTreeMap<String, EventTable>,
+}
+
+fn default_onset() -> f64 {
+    1.5
+}
+fn default_shape() -> ShapeName {
+    ShapeName::Step
+}
+fn default_ramp() -> f64 {
+    0.1
+}
+fn default_on() -> f64 {
+    0.05
 }
 
 impl Default for FaultSection {
+    /// Without a `[fault]` table: the paper's fault, R and L0 × 1.9 from 1.5 s (SPEC 7). A `[fault]`
+    /// table lists every event itself (none: a fault-free run).
     fn default() -> Self {
+        let factor = |f: f64| EventTable {
+            factor: Some(f),
+            ..EventTable::default()
+        };
         FaultSection {
-            time: 1.5,
-            r_factor: 1.9,
-            l0_factor: 1.9,
-            b_factor: 1.0,
-            shape: ShapeName::Step,
-            ramp_duration: 0.1,
-            on: 0.05,
-            off: 0.05,
-            sensor_bias: 0.0,
-            sensor_drift: 0.0,
+            onset: default_onset(),
+            shape: default_shape(),
+            duration: default_ramp(),
+            on: default_on(),
+            off: default_on(),
+            events: BTreeMap::from([
+                ("L0".to_string(), factor(1.9)),
+                ("R".to_string(), factor(1.9)),
+            ]),
         }
     }
+}
+
+/// One fault event's table; unset keys take the `[fault]` defaults.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EventTable {
+    /// Parameter faults: the factor at full size (1 = no fault).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub factor: Option<f64>,
+    /// `sensor_bias`: the bias at full size (output units).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+    /// `sensor_drift`: the drift rate (output units per s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+    /// Onset, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onset: Option<f64>,
+    /// Shape.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shape: Option<ShapeName>,
+    /// Ramp duration, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub duration: Option<f64>,
+    /// Intermittent on-time, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub on: Option<f64>,
+    /// Intermittent off-time, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub off: Option<f64>,
 }
 
 /// `[noise]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NoiseSection {
-    /// Standard deviation of white Gaussian noise on the measured gap (or motor speed), output units.
-    /// 0 gives a deterministic run.
-    pub gap_std: f64,
+    /// Standard deviation of white Gaussian noise on the measured output (output units); 0 gives a
+    /// deterministic run.
+    pub std: f64,
 }
 
 impl Default for NoiseSection {
     fn default() -> Self {
-        NoiseSection { gap_std: 1e-6 }
+        NoiseSection { std: 1e-6 }
     }
 }
 
@@ -263,13 +282,13 @@ pub enum ExcitationKind {
     Noise,
 }
 
-/// `[excitation]`.
+/// `[excitation]`: the signal w(k) added to the plant's input.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExcitationSection {
     /// `prbs` | `sine` | `step` | `noise`.
     pub kind: ExcitationKind,
-    /// Amplitude, V.
+    /// Amplitude (input units).
     pub amplitude: f64,
     /// PRBS chip period, s.
     pub chip_period: f64,
@@ -288,112 +307,6 @@ impl Default for ExcitationSection {
     }
 }
 
-/// `[controller]`: the reference controller of SPEC 2.3.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ControllerSection {
-    /// Proportional gain, V/m.
-    pub kp: f64,
-    /// Integral gain, V/(m s).
-    pub ki: f64,
-    /// Derivative gain, V s/m.
-    pub kd: f64,
-    /// Derivative filter time constant, s.
-    pub tau: f64,
-    /// Current feedback gain, V/A.
-    pub kc: f64,
-}
-
-impl Default for ControllerSection {
-    fn default() -> Self {
-        ControllerSection {
-            kp: 6e4,
-            ki: 6e5,
-            kd: 300.0,
-            tau: 0.5e-3,
-            kc: 20.0,
-        }
-    }
-}
-
-/// Model structure names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StructureName {
-    /// The paper's second-order structure with the known prefilter (SPEC 3.2).
-    Paper2,
-    /// The full third-order structure (SPEC 3.3).
-    Full3,
-}
-
-/// Form names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FormName {
-    /// Delta filters and the hybrid delta RLS.
-    Delta,
-    /// State-space shift filters and the shift RLS (λz = 1 − λ·dt, equivalent P(0)).
-    Shift,
-    /// Direct-form z filters and the shift RLS (the classic implementation; word-length study).
-    Direct,
-}
-
-/// Scalar names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ScalarName {
-    /// Double precision.
-    F64,
-    /// Single precision.
-    F32,
-}
-
-/// `[estimator]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EstimatorSection {
-    /// `paper2` | `full3`.
-    pub structure: StructureName,
-    /// Add the offset regressor (constant 1 through the input filter chain).
-    pub offset: bool,
-    /// `delta` | `shift` | `direct`.
-    pub form: FormName,
-    /// `f64` | `f32`: the detector's word length.
-    pub scalar: ScalarName,
-    /// SVF pole η, s⁻¹ (E = (δ + η)ⁿ); needs 0 < η·dt < 2.
-    pub eta: f64,
-    /// Forgetting rate λ, s⁻¹ (λz = 1 − λ·dt); needs 0 ≤ λ·dt < 1.
-    pub lambda: f64,
-    /// Normalisation Γ > 0 (delta form).
-    pub gamma: f64,
-    /// Gain α ∈ (0, 1].
-    pub alpha: f64,
-    /// P(0) scale p0 (SPEC 3.5).
-    pub p0: f64,
-    /// Typical gap magnitude y_s for the P(0) scaling, m.
-    pub y_scale: f64,
-    /// Typical voltage magnitude v_s for the P(0) scaling, V.
-    pub v_scale: f64,
-}
-
-impl Default for EstimatorSection {
-    fn default() -> Self {
-        EstimatorSection {
-            structure: StructureName::Paper2,
-            offset: false,
-            form: FormName::Delta,
-            scalar: ScalarName::F64,
-            eta: 300.0,
-            lambda: 5.0,
-            gamma: 1.0,
-            alpha: 1.0,
-            p0: 1e6,
-            y_scale: 1e-5,
-            v_scale: 1.0,
-        }
-    }
-}
-
 /// Calibration targets.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -404,58 +317,86 @@ pub enum CalibrationTarget {
     PerRun,
 }
 
-/// `[tests]`.
+impl CalibrationTarget {
+    /// As written in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            CalibrationTarget::PerSample => "per_sample",
+            CalibrationTarget::PerRun => "per_run",
+        }
+    }
+}
+
+/// `[tests]`: the common keys, and each enabled test's own table `[tests.<name>]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
 pub struct TestsSection {
-    /// Residual tests to run, by name: `chi2`, `fisher`, `student`, `cusum`, `cusum_var`, `glr`,
-    /// `page_hinkley`, `param_change`.
+    /// Residual tests to run, by registered name.
+    #[serde(default = "default_enabled")]
     pub enabled: Vec<String>,
     /// Start of the fault-free reference window, s.
+    #[serde(default = "default_ref_start")]
     pub reference_start: f64,
     /// End of the reference window (exclusive) = start of monitoring, s.
+    #[serde(default = "default_ref_end")]
     pub reference_end: f64,
-    /// Window length of the window tests, samples.
-    pub window: usize,
-    /// Nominal level α (the paper's ξ).
-    pub alpha: f64,
     /// Detection horizon after the fault, s.
+    #[serde(default = "default_horizon")]
     pub horizon: f64,
-    /// χ² test: `two_sided` (the paper) or `upper`.
-    pub chi2_mode: String,
-    /// Fisher test: `centred` (the paper) or `uncentred` (mean-square ratio).
-    pub fisher_mode: String,
-    /// CUSUM drift ν (in units of σ̂0).
-    pub cusum_drift: f64,
-    /// CUSUM threshold h.
-    pub cusum_h: f64,
     /// Calibrate thresholds on fault-free runs.
+    #[serde(default = "default_true")]
     pub calibrate: bool,
     /// Number of fault-free calibration runs.
+    #[serde(default = "default_cal_runs")]
     pub calibration_runs: u32,
     /// `per_sample` | `per_run`.
+    #[serde(default = "default_cal_target")]
     pub calibration_target: CalibrationTarget,
-    /// Target rate; defaults to `alpha` when absent.
-    pub calibration_rate: Option<f64>,
+    /// Target rate of the calibration (required when `calibrate = true`: there is no safe
+    /// default shared by every test, so it defaults to 0.1, the paper's ξ, and says so).
+    #[serde(default = "default_cal_rate")]
+    pub calibration_rate: f64,
+    /// Test tables by test name.
+    #[serde(flatten)]
+    pub tables: BTreeMap<String, toml::Table>,
+}
+
+fn default_enabled() -> Vec<String> {
+    vec!["chi2".into(), "fisher".into(), "student".into()]
+}
+fn default_ref_start() -> f64 {
+    0.5
+}
+fn default_ref_end() -> f64 {
+    1.0
+}
+fn default_horizon() -> f64 {
+    0.5
+}
+fn default_true() -> bool {
+    true
+}
+fn default_cal_runs() -> u32 {
+    10
+}
+fn default_cal_target() -> CalibrationTarget {
+    CalibrationTarget::PerSample
+}
+fn default_cal_rate() -> f64 {
+    0.1
 }
 
 impl Default for TestsSection {
     fn default() -> Self {
         TestsSection {
-            enabled: vec!["chi2".into(), "fisher".into(), "student".into()],
-            reference_start: 0.5,
-            reference_end: 1.0,
-            window: 100,
-            alpha: 0.1,
-            horizon: 0.5,
-            chi2_mode: "two_sided".into(),
-            fisher_mode: "centred".into(),
-            cusum_drift: 0.5,
-            cusum_h: 5.0,
+            enabled: default_enabled(),
+            reference_start: default_ref_start(),
+            reference_end: default_ref_end(),
+            horizon: default_horizon(),
             calibrate: true,
-            calibration_runs: 10,
-            calibration_target: CalibrationTarget::PerSample,
-            calibration_rate: None,
+            calibration_runs: default_cal_runs(),
+            calibration_target: default_cal_target(),
+            calibration_rate: default_cal_rate(),
+            tables: BTreeMap::new(),
         }
     }
 }
@@ -479,11 +420,11 @@ impl Default for ReportSection {
     }
 }
 
-/// `[sweep]`: one or two parameters to sweep in a Monte Carlo study.
+/// `[sweep]`: one or two dotted keys to sweep in a Monte Carlo study.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepSection {
-    /// Dotted key of the first swept parameter (e.g. `fault.R_factor`).
+    /// Dotted key of the first swept value (e.g. `fault.R.factor`).
     pub key: String,
     /// Its values.
     pub values: Vec<f64>,
@@ -495,29 +436,96 @@ pub struct SweepSection {
     pub values2: Vec<f64>,
 }
 
+/// Keys of the first scenario format, and what replaced them.
+const RENAMED: &[(&str, &str)] = &[
+    (
+        "plant.variant",
+        "`[plant] kind = \"mlv\"` with `[plant.mlv] variant = \"paper\"` (or `kind = \"dc_motor\"`)",
+    ),
+    ("plant.dt", "`run.dt`"),
+    ("plant.nsub", "`plant.mlv.nsub`"),
+    ("plant.v0_tracks", "`plant.mlv.v0_tracks`"),
+    ("controller", "`[plant.mlv.controller]` (same keys)"),
+    ("fault.time", "`fault.onset`"),
+    (
+        "fault.R_factor",
+        "a parameter-fault table: `[fault.R] factor = …`",
+    ),
+    (
+        "fault.L0_factor",
+        "a parameter-fault table: `[fault.L0] factor = …`",
+    ),
+    (
+        "fault.b_factor",
+        "a parameter-fault table: `[fault.b] factor = …`",
+    ),
+    ("fault.ramp_duration", "`fault.duration`"),
+    (
+        "fault.sensor_bias",
+        "a sensor-fault table: `[fault.sensor_bias] value = …`",
+    ),
+    (
+        "fault.sensor_drift",
+        "a sensor-fault table: `[fault.sensor_drift] rate = …`",
+    ),
+    ("noise.gap_std", "`noise.std`"),
+    (
+        "estimator.structure",
+        "`[structure] kind = \"paper2\"` (or `full3`, `second_order`)",
+    ),
+    ("estimator.offset", "`structure.<kind>.offset`"),
+    ("estimator.eta", "`structure.<kind>.eta`"),
+    ("estimator.p0", "`structure.<kind>.p0`"),
+    ("estimator.y_scale", "`structure.<kind>.y_scale`"),
+    ("estimator.v_scale", "`structure.<kind>.u_scale`"),
+    (
+        "estimator.lambda",
+        "`[estimator.rls.forgetting] lambda = …` (or `estimator.ud.lambda`)",
+    ),
+    ("estimator.gamma", "`estimator.rls.gamma`"),
+    ("estimator.alpha", "`estimator.rls.alpha`"),
+    ("tests.window", "each test's own `tests.<name>.window`"),
+    ("tests.alpha", "each test's own `tests.<name>.alpha`"),
+    ("tests.chi2_mode", "`tests.chi2.mode`"),
+    (
+        "tests.fisher_mode",
+        "`tests.fisher.form` (`centred` | `mean_square`)",
+    ),
+    ("tests.cusum_drift", "`tests.cusum.drift`"),
+    ("tests.cusum_h", "`tests.cusum.h`"),
+];
+
 impl Scenario {
-    /// Parses TOML text; `origin` names the file in messages.
+    /// The default scenario (the paper's experiment).
+    pub fn default_scenario() -> Scenario {
+        // The embedded file is tested to parse (tests below); an empty document gives the same
+        // defaults, so fall back to it rather than panic.
+        Scenario::from_toml(DEFAULT_TOML, "default scenario").unwrap_or_else(|_| Scenario {
+            doc: toml::Table::new(),
+            text: String::new(),
+            origin: "default scenario".into(),
+        })
+    }
+
+    /// Parses TOML text; `origin` names the file in messages. Checks syntax, types, unknown keys and
+    /// keys of the first format; values are checked when the scenario is resolved.
     pub fn from_toml(text: &str, origin: &str) -> Result<Scenario, AppError> {
-        let sc: Scenario = toml::from_str(text).map_err(|e| {
-            let (line, col) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
-            let message = match key_at(text, line) {
-                // Unknown-field messages already name the key; type errors do not.
-                Some(k) if !e.message().contains('`') => format!("key `{k}`: {}", e.message()),
-                _ => e.message().to_string(),
-            };
+        let doc: toml::Table = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
             AppError::Config {
                 file: origin.to_string(),
                 line,
-                column: col,
-                message,
+                column,
+                message: e.message().trim().to_string(),
             }
         })?;
-        sc.validate()
-            .map_err(|(key, reason)| AppError::ConfigValue {
-                file: origin.to_string(),
-                key,
-                reason,
-            })?;
+        let sc = Scenario {
+            doc,
+            text: text.to_string(),
+            origin: origin.to_string(),
+        };
+        sc.check_renamed()?;
+        sc.typed()?;
         Ok(sc)
     }
 
@@ -530,283 +538,143 @@ impl Scenario {
         Scenario::from_toml(&text, &path.display().to_string())
     }
 
-    /// Number of samples of a run.
-    pub fn steps(&self) -> u64 {
-        (self.run.duration / self.plant.dt).round() as u64
-    }
-
-    /// The fault onset sample k_f = round(time/dt).
-    pub fn fault_sample(&self) -> u64 {
-        (self.fault.time / self.plant.dt).round() as u64
-    }
-
-    /// Converts seconds to a sample index with this scenario's dt.
-    pub fn sample(&self, t: f64) -> u64 {
-        (t / self.plant.dt).round().max(0.0) as u64
-    }
-
-    /// True when the fault section changes anything.
-    pub fn has_fault(&self) -> bool {
-        let f = &self.fault;
-        f.r_factor != 1.0
-            || f.l0_factor != 1.0
-            || f.b_factor != 1.0
-            || f.sensor_bias != 0.0
-            || f.sensor_drift != 0.0
-    }
-
-    /// The calibration target rate (defaults to α).
-    pub fn calibration_rate(&self) -> f64 {
-        self.tests.calibration_rate.unwrap_or(self.tests.alpha)
-    }
-
-    /// Checks every value; the error names the dotted key and the allowed range.
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        fn bad(key: &str, reason: String) -> Result<(), (String, String)> {
-            Err((key.to_string(), reason))
-        }
-        fn pos(key: &str, v: f64) -> Result<(), (String, String)> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                bad(key, format!("must be a finite number > 0, got {v}"))
-            }
-        }
-        fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                bad(key, format!("must be a finite number ≥ 0, got {v}"))
-            }
-        }
-        let p = &self.plant;
-        pos("plant.dt", p.dt)?;
-        if p.nsub == 0 {
-            return bad("plant.nsub", "must be ≥ 1".into());
-        }
-        let m = &p.mlv;
-        for (k, v) in [
-            ("plant.mlv.ki", m.ki),
-            ("plant.mlv.kz", m.kz),
-            ("plant.mlv.m", m.m),
-            ("plant.mlv.R", m.R),
-            ("plant.mlv.L0", m.L0),
-            ("plant.mlv.i0", m.i0),
-            ("plant.mlv.z0", m.z0),
-        ] {
-            pos(k, v)?;
-        }
-        let d = &p.dc_motor;
-        for (k, v) in [
-            ("plant.dc_motor.R", d.R),
-            ("plant.dc_motor.L", d.L),
-            ("plant.dc_motor.J", d.J),
-            ("plant.dc_motor.b", d.b),
-            ("plant.dc_motor.K", d.K),
-        ] {
-            pos(k, v)?;
-        }
-        pos("run.duration", self.run.duration)?;
-        if self.steps() < 2 {
-            return bad(
-                "run.duration",
-                format!(
-                    "gives {} samples at dt = {}; need at least 2",
-                    self.steps(),
-                    p.dt
-                ),
-            );
-        }
-        let f = &self.fault;
-        nonneg("fault.time", f.time)?;
-        pos("fault.R_factor", f.r_factor)?;
-        pos("fault.L0_factor", f.l0_factor)?;
-        pos("fault.b_factor", f.b_factor)?;
-        pos("fault.ramp_duration", f.ramp_duration)?;
-        pos("fault.on", f.on)?;
-        nonneg("fault.off", f.off)?;
-        if !f.sensor_bias.is_finite() {
-            return bad("fault.sensor_bias", "must be finite".into());
-        }
-        if !f.sensor_drift.is_finite() {
-            return bad("fault.sensor_drift", "must be finite".into());
-        }
-        match p.variant {
-            PlantVariant::DcMotor if f.l0_factor != 1.0 => {
-                return bad(
-                    "fault.L0_factor",
-                    format!(
-                        "the dc_motor plant has no L0 (its faults are R_factor and b_factor); set 1, got {}",
-                        f.l0_factor
+    fn check_renamed(&self) -> Result<(), AppError> {
+        for (old, new) in RENAMED {
+            if self.get(old).is_some() {
+                return Err(AppError::Config {
+                    file: self.origin.clone(),
+                    line: self.line_of(old),
+                    column: 0,
+                    message: format!(
+                        "key `{old}` belongs to the first scenario format; it is now {new} (see `fdi scenario --print-default`)"
                     ),
-                );
-            }
-            PlantVariant::Paper | PlantVariant::Linearised | PlantVariant::Nonlinear
-                if f.b_factor != 1.0 =>
-            {
-                return bad(
-                    "fault.b_factor",
-                    format!(
-                        "the MLV has no friction parameter b (its faults are R_factor and L0_factor); set 1, got {}",
-                        f.b_factor
-                    ),
-                );
-            }
-            _ => {}
-        }
-        nonneg("noise.gap_std", self.noise.gap_std)?;
-        let x = &self.excitation;
-        nonneg("excitation.amplitude", x.amplitude)?;
-        pos("excitation.chip_period", x.chip_period)?;
-        pos("excitation.frequency", x.frequency)?;
-        let c = &self.controller;
-        for (k, v) in [
-            ("controller.kp", c.kp),
-            ("controller.ki", c.ki),
-            ("controller.kd", c.kd),
-            ("controller.kc", c.kc),
-        ] {
-            nonneg(k, v)?;
-        }
-        pos("controller.tau", c.tau)?;
-        let e = &self.estimator;
-        pos("estimator.eta", e.eta)?;
-        let eta_dt = e.eta * p.dt;
-        if !(eta_dt > 0.0 && eta_dt < 2.0) {
-            return bad(
-                "estimator.eta",
-                format!(
-                    "η·dt = {eta_dt} must lie in (0, 2) for a stable state-variable filter; with dt = {} this needs η < {}",
-                    p.dt,
-                    2.0 / p.dt
-                ),
-            );
-        }
-        nonneg("estimator.lambda", e.lambda)?;
-        let l_dt = e.lambda * p.dt;
-        if l_dt >= 1.0 {
-            return bad(
-                "estimator.lambda",
-                format!(
-                    "λ·dt = {l_dt} must lie in [0, 1) (λ is a forgetting rate in 1/s); with dt = {} this needs λ < {}",
-                    p.dt,
-                    1.0 / p.dt
-                ),
-            );
-        }
-        pos("estimator.gamma", e.gamma)?;
-        if !(e.alpha > 0.0 && e.alpha <= 1.0) {
-            return bad(
-                "estimator.alpha",
-                format!("must lie in (0, 1], got {}", e.alpha),
-            );
-        }
-        pos("estimator.p0", e.p0)?;
-        pos("estimator.y_scale", e.y_scale)?;
-        pos("estimator.v_scale", e.v_scale)?;
-        let t = &self.tests;
-        const KNOWN: [&str; 8] = [
-            "chi2",
-            "fisher",
-            "student",
-            "cusum",
-            "cusum_var",
-            "glr",
-            "page_hinkley",
-            "param_change",
-        ];
-        for (i, name) in t.enabled.iter().enumerate() {
-            if !KNOWN.contains(&name.as_str()) {
-                return bad(
-                    "tests.enabled",
-                    format!("entry {i} `{name}` is not a residual test; known: {KNOWN:?}"),
-                );
-            }
-            if t.enabled[..i].contains(name) {
-                return bad("tests.enabled", format!("`{name}` is listed twice"));
-            }
-        }
-        nonneg("tests.reference_start", t.reference_start)?;
-        if t.reference_end <= t.reference_start {
-            return bad(
-                "tests.reference_end",
-                format!(
-                    "must be later than tests.reference_start = {}, got {}",
-                    t.reference_start, t.reference_end
-                ),
-            );
-        }
-        if t.window < 2 {
-            return bad(
-                "tests.window",
-                format!("must be ≥ 2 samples, got {}", t.window),
-            );
-        }
-        let ref_len = self.sample(t.reference_end) - self.sample(t.reference_start);
-        if (ref_len as usize) < t.window {
-            return bad(
-                "tests.reference_end",
-                format!(
-                    "the reference window has {ref_len} samples, shorter than tests.window = {}",
-                    t.window
-                ),
-            );
-        }
-        if !(t.alpha > 0.0 && t.alpha < 1.0) {
-            return bad(
-                "tests.alpha",
-                format!("must lie in (0, 1), got {}", t.alpha),
-            );
-        }
-        pos("tests.horizon", t.horizon)?;
-        if !["two_sided", "upper"].contains(&t.chi2_mode.as_str()) {
-            return bad(
-                "tests.chi2_mode",
-                format!("must be `two_sided` or `upper`, got `{}`", t.chi2_mode),
-            );
-        }
-        if !["centred", "uncentred"].contains(&t.fisher_mode.as_str()) {
-            return bad(
-                "tests.fisher_mode",
-                format!("must be `centred` or `uncentred`, got `{}`", t.fisher_mode),
-            );
-        }
-        nonneg("tests.cusum_drift", t.cusum_drift)?;
-        pos("tests.cusum_h", t.cusum_h)?;
-        if t.calibrate && t.calibration_runs == 0 {
-            return bad(
-                "tests.calibration_runs",
-                "must be ≥ 1 when tests.calibrate = true".into(),
-            );
-        }
-        let r = self.calibration_rate();
-        if !(r > 0.0 && r < 1.0) {
-            return bad(
-                "tests.calibration_rate",
-                format!("must lie in (0, 1), got {r}"),
-            );
-        }
-        pos("report.estimate_window", self.report.estimate_window)?;
-        pos("report.isolation_band", self.report.isolation_band)?;
-        if let Some(s) = &self.sweep {
-            if s.values.is_empty() {
-                return bad("sweep.values", "must list at least one value".into());
-            }
-            if s.key2.is_some() && s.values2.is_empty() {
-                return bad(
-                    "sweep.values2",
-                    "must list at least one value when sweep.key2 is set".into(),
-                );
+                });
             }
         }
         Ok(())
     }
+
+    /// The typed view; type errors and unknown keys name the file, line and key.
+    pub fn typed(&self) -> Result<ScenarioFile, AppError> {
+        // From the source text when the document is still what it says (spans give the line);
+        // from the edited document otherwise (a sweep point).
+        if !self.text.is_empty()
+            && toml::from_str::<toml::Table>(&self.text).is_ok_and(|d| d == self.doc)
+        {
+            return toml::from_str::<ScenarioFile>(&self.text).map_err(|e| {
+                let (line, column) = e
+                    .span()
+                    .map(|s| line_col(&self.text, s.start))
+                    .unwrap_or((0, 0));
+                let message = e.message().trim().to_string();
+                let message = match key_on_line(&self.text, line) {
+                    // Unknown-field messages already name the key; type errors do not.
+                    Some(k) if !message.contains('`') => format!("key `{k}`: {message}"),
+                    _ => message,
+                };
+                AppError::Config {
+                    file: self.origin.clone(),
+                    line,
+                    column,
+                    message,
+                }
+            });
+        }
+        ScenarioFile::deserialize(toml::Value::Table(self.doc.clone())).map_err(|e| {
+            let message = e.message().trim().to_string();
+            let key = key_in_message(&message);
+            AppError::Config {
+                file: self.origin.clone(),
+                line: key.as_deref().map(|k| self.line_of(k)).unwrap_or(0),
+                column: 0,
+                message,
+            }
+        })
+    }
+
+    /// The value at a dotted key (`fault.R.factor`), if present.
+    pub fn get(&self, key: &str) -> Option<&toml::Value> {
+        let mut parts = key.split('.');
+        let mut v = self.doc.get(parts.next()?)?;
+        for p in parts {
+            v = match v {
+                toml::Value::Table(t) => t.get(p)?,
+                toml::Value::Array(a) => a.get(p.parse::<usize>().ok()?)?,
+                _ => return None,
+            };
+        }
+        Some(v)
+    }
+
+    /// Sets the number at a dotted key, creating tables on the way (a sweep point). An integer key
+    /// takes whole numbers only; a key that holds a non-number is refused.
+    pub fn set_number(&mut self, key: &str, value: f64) -> Result<(), String> {
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(format!("`{key}` is not a dotted key"));
+        }
+        let (last, path) = parts.split_last().ok_or_else(|| "empty key".to_string())?;
+        let mut t = &mut self.doc;
+        for p in path {
+            let entry = t
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            t = match entry {
+                toml::Value::Table(t) => t,
+                _ => return Err(format!("`{p}` in `{key}` is not a table")),
+            };
+        }
+        let integer = match t.get(*last) {
+            Some(toml::Value::Integer(_)) => true,
+            Some(toml::Value::Float(_)) | None => false,
+            Some(other) => {
+                return Err(format!(
+                    "`{key}` holds a {} in the scenario, not a number",
+                    other.type_str()
+                ));
+            }
+        };
+        let v = if integer {
+            if value.fract() != 0.0 || value.is_nan() || value.abs() >= 9.0e15 {
+                return Err(format!("`{key}` takes whole numbers, got {value}"));
+            }
+            toml::Value::Integer(value as i64)
+        } else {
+            toml::Value::Float(value)
+        };
+        t.insert(last.to_string(), v);
+        Ok(())
+    }
+
+    /// Sets any value at a dotted key (tables created on the way).
+    pub fn set(&mut self, key: &str, value: toml::Value) -> Result<(), String> {
+        let parts: Vec<&str> = key.split('.').collect();
+        let (last, path) = parts.split_last().ok_or_else(|| "empty key".to_string())?;
+        let mut t = &mut self.doc;
+        for p in path {
+            let entry = t
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            t = match entry {
+                toml::Value::Table(t) => t,
+                _ => return Err(format!("`{p}` in `{key}` is not a table")),
+            };
+        }
+        t.insert(last.to_string(), value);
+        Ok(())
+    }
+
+    /// Best-effort 1-based line of a dotted key in the source text (0 if not found).
+    pub fn line_of(&self, key: &str) -> usize {
+        line_of_key(&self.text, key)
+    }
 }
 
-/// The dotted key defined on 1-based `line` (section header + key), for messages.
-fn key_at(text: &str, line: usize) -> Option<String> {
+/// The dotted key defined on 1-based `line` (section header + key), for messages; a header's
+/// trailing comment is not part of it.
+fn key_on_line(text: &str, line: usize) -> Option<String> {
     let lines: Vec<&str> = text.lines().collect();
-    let l = lines.get(line.checked_sub(1)?)?.trim();
+    let l = lines.get(line.checked_sub(1)?)?.split('#').next()?.trim();
     if l.starts_with('[') {
         return None;
     }
@@ -817,13 +685,54 @@ fn key_at(text: &str, line: usize) -> Option<String> {
     let section = lines[..line - 1]
         .iter()
         .rev()
-        .map(|s| s.trim())
+        .map(|s| s.split('#').next().unwrap_or("").trim())
         .find(|s| s.starts_with('['))
         .map(|s| s.trim_matches(|c| c == '[' || c == ']').trim().to_string());
     Some(match section {
         Some(sec) => format!("{sec}.{key}"),
         None => key.to_string(),
     })
+}
+
+/// The key a serde message quotes (`unknown field `x``, `missing field `x``), if any.
+fn key_in_message(m: &str) -> Option<String> {
+    let start = m.find('`')?;
+    let rest = &m[start + 1..];
+    let end = rest.find('`')?;
+    Some(rest[..end].to_string())
+}
+
+/// The line on which the dotted `key` is defined: under a `[table]` header that, joined with the
+/// key on the line, gives `key`, or as a dotted key on one line. Headers may carry comments.
+pub fn line_of_key(text: &str, key: &str) -> usize {
+    let mut section = String::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.starts_with('[') {
+            section = line
+                .trim_start_matches('[')
+                .trim_end_matches(']')
+                .trim()
+                .to_string();
+            if section == key {
+                return i + 1;
+            }
+            continue;
+        }
+        let Some((k, _)) = line.split_once('=') else {
+            continue;
+        };
+        let k = k.trim().trim_matches('"');
+        let full = if section.is_empty() {
+            k.to_string()
+        } else {
+            format!("{section}.{k}")
+        };
+        if full == key || full.ends_with(&format!(".{key}")) || k == key {
+            return i + 1;
+        }
+    }
+    0
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -841,14 +750,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn default_toml_equals_default_struct() {
-        let parsed = Scenario::from_toml(DEFAULT_TOML, "default").unwrap();
-        assert_eq!(parsed, Scenario::default());
+    fn default_toml_parses_to_the_defaults_of_the_common_sections() {
+        let sc = Scenario::from_toml(DEFAULT_TOML, "default").unwrap();
+        let f = sc.typed().unwrap();
+        let d = ScenarioFile::default();
+        assert_eq!(f.run, d.run);
+        assert_eq!(f.noise, d.noise);
+        assert_eq!(f.excitation, d.excitation);
+        assert_eq!(f.report, d.report);
+        assert_eq!(f.tests.enabled, d.tests.enabled);
+        assert_eq!(f.plant.kind, "mlv");
+        assert_eq!(f.structure.kind, "paper2");
     }
 
     #[test]
     fn unknown_key_names_file_line_and_key() {
-        let err = Scenario::from_toml("[plant]\ndt = 1e-4\nbogus = 3\n", "x.toml").unwrap_err();
+        let err = Scenario::from_toml("[run]\ndt = 1e-4\nbogus = 3\n", "x.toml").unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("x.toml"), "{msg}");
         assert!(msg.contains("line 3"), "{msg}");
@@ -856,29 +773,62 @@ mod tests {
     }
 
     #[test]
-    fn wrong_type_is_reported() {
+    fn wrong_type_is_reported_with_its_line() {
         let err = Scenario::from_toml("[run]\nseed = \"one\"\n", "x.toml").unwrap_err();
         assert!(err.to_string().contains("line 2"), "{err}");
     }
 
     #[test]
-    fn out_of_range_values_name_the_key() {
-        for (text, key) in [
-            ("[plant]\ndt = 0.0\n", "plant.dt"),
-            ("[plant]\ndt = -1e-4\n", "plant.dt"),
-            ("[estimator]\neta = 30000.0\n", "estimator.eta"),
-            ("[estimator]\nlambda = 10000.0\n", "estimator.lambda"),
-            ("[estimator]\nalpha = 1.5\n", "estimator.alpha"),
-            ("[tests]\nalpha = 1.0\n", "tests.alpha"),
-            ("[tests]\nwindow = 1\n", "tests.window"),
-            ("[tests]\nenabled = [\"nope\"]\n", "tests.enabled"),
-            ("[noise]\ngap_std = -1.0\n", "noise.gap_std"),
-            ("[plant]\nvariant = \"dc_motor\"\n", "fault.L0_factor"),
+    fn old_keys_name_their_replacement() {
+        for (text, old, new) in [
+            (
+                "[plant]\nvariant = \"paper\"\n",
+                "plant.variant",
+                "kind = \"mlv\"",
+            ),
+            (
+                "[fault]\nR_factor = 1.5\n",
+                "fault.R_factor",
+                "[fault.R] factor",
+            ),
+            (
+                "[estimator]\nlambda = 5.0\n",
+                "estimator.lambda",
+                "forgetting",
+            ),
+            (
+                "[tests]\nwindow = 50\n",
+                "tests.window",
+                "tests.<name>.window",
+            ),
+            (
+                "[controller]\nkp = 1.0\n",
+                "controller",
+                "plant.mlv.controller",
+            ),
         ] {
-            match Scenario::from_toml(text, "s.toml") {
-                Err(AppError::ConfigValue { key: k, .. }) => assert_eq!(k, key, "{text}"),
-                other => panic!("{text}: expected a ConfigValue error for {key}, got {other:?}"),
-            }
+            let msg = Scenario::from_toml(text, "old.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(msg.contains(old) && msg.contains(new), "{text}: {msg}");
+            assert!(msg.contains("line "), "{msg}");
         }
+    }
+
+    #[test]
+    fn header_comments_do_not_leak_into_key_lines() {
+        let text = "[plant.mlv]   # the paper's constants (section 4)\nki = 44.0\n";
+        assert_eq!(line_of_key(text, "plant.mlv.ki"), 2);
+    }
+
+    #[test]
+    fn sweep_keys_are_set_as_numbers() {
+        let mut sc = Scenario::default_scenario();
+        sc.set_number("fault.R.factor", 1.5).unwrap();
+        assert_eq!(sc.get("fault.R.factor"), Some(&toml::Value::Float(1.5)));
+        sc.set_number("tests.chi2.window", 50.0).unwrap();
+        assert_eq!(sc.get("tests.chi2.window"), Some(&toml::Value::Integer(50)));
+        assert!(sc.set_number("tests.chi2.window", 50.5).is_err());
+        assert!(sc.set_number("plant.kind", 1.0).is_err());
     }
 }

@@ -1,5 +1,5 @@
-//! Simulated signal sources built from a scenario: the MLV variants in the reference closed loop,
-//! or the DC motor open loop, each with its excitation, noise and fault schedule.
+//! Simulated signal sources built from a resolved experiment: the plant plug-in's plant (a closed
+//! loop, an open loop, …) with the excitation w(k) on its input 0, noise and the fault schedule.
 //!
 //! Seeds: every run's generator is ChaCha8 seeded with the master seed and put on a stream that
 //! depends only on (run index, kind), so a run's noise never depends on which worker ran it or how
@@ -11,15 +11,13 @@ use rand_chacha::ChaCha8Rng;
 use fdi_plants::excitation::{
     Excitation, ExcitationConfig, PrbsConfig, Signal, SineConfig, StepConfig, WhiteNoiseConfig,
 };
-use fdi_plants::{
-    ClosedLoop, ClosedLoopConfig, DcMotor, DcMotorConfig, DcMotorParams, Mlv, MlvConfig, MlvParams,
-    MlvVariant, OpenLoop, OpenLoopConfig, PidConfig, closed_loop,
-};
-use fdi_traits::{FaultEvent, FaultKind, FaultSchedule, FaultShape, Plant};
+use fdi_traits::Plant;
 
 use crate::detector::{Sample, Source};
 use crate::error::AppError;
-use crate::scenario::{ExcitationKind, PlantVariant, Scenario, ShapeName};
+use crate::experiment::Experiment;
+use crate::registry::PlantContext;
+use crate::scenario::{ExcitationKind, ExcitationSection};
 
 /// Whether a run has the scenario's fault or is fault-free.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -61,83 +59,8 @@ pub fn run_rng(master: u64, index: u64, kind: RunKind) -> ChaCha8Rng {
     rng
 }
 
-/// The scenario's fault as a schedule (empty for `RunKind::Null`).
-pub fn fault_schedule(sc: &Scenario, kind: RunKind) -> FaultSchedule {
-    if kind != RunKind::Fault {
-        return FaultSchedule::none();
-    }
-    let f = &sc.fault;
-    let shape = match f.shape {
-        ShapeName::Step => FaultShape::Step,
-        ShapeName::Ramp => FaultShape::Ramp {
-            duration: f.ramp_duration,
-        },
-        ShapeName::Intermittent => FaultShape::Intermittent {
-            on: f.on,
-            off: f.off,
-        },
-    };
-    let mut ev = Vec::new();
-    let mut param = |name: &str, factor: f64| {
-        if factor != 1.0 {
-            ev.push(FaultEvent::parameter(name, factor, f.time, shape));
-        }
-    };
-    param("R", f.r_factor);
-    match sc.plant.variant {
-        PlantVariant::DcMotor => param("b", f.b_factor),
-        _ => param("L0", f.l0_factor),
-    }
-    if f.sensor_bias != 0.0 {
-        ev.push(FaultEvent {
-            kind: FaultKind::SensorBias {
-                value: f.sensor_bias,
-            },
-            onset: f.time,
-            shape,
-        });
-    }
-    if f.sensor_drift != 0.0 {
-        ev.push(FaultEvent {
-            kind: FaultKind::SensorDrift {
-                rate: f.sensor_drift,
-            },
-            onset: f.time,
-            shape,
-        });
-    }
-    FaultSchedule::new(ev)
-}
-
-/// The MLV constants of a scenario.
-pub fn mlv_params(sc: &Scenario) -> MlvParams {
-    let m = &sc.plant.mlv;
-    MlvParams {
-        ki: m.ki,
-        kz: m.kz,
-        m: m.m,
-        r: m.R,
-        l0: m.L0,
-        i0: m.i0,
-        z0: m.z0,
-    }
-}
-
-/// The DC-motor constants of a scenario.
-pub fn dc_params(sc: &Scenario) -> DcMotorParams {
-    let d = &sc.plant.dc_motor;
-    DcMotorParams {
-        r: d.R,
-        l: d.L,
-        j: d.J,
-        b: d.b,
-        k: d.K,
-    }
-}
-
-/// The scenario's excitation configuration.
-pub fn excitation_config(sc: &Scenario, seed: u64) -> ExcitationConfig {
-    let x = &sc.excitation;
+/// The experiment's excitation configuration (`seed` feeds a noise excitation).
+pub fn excitation_config(x: &ExcitationSection, seed: u64) -> ExcitationConfig {
     match x.kind {
         ExcitationKind::Prbs => ExcitationConfig::Prbs(PrbsConfig {
             amplitude: x.amplitude,
@@ -162,6 +85,7 @@ pub fn excitation_config(sc: &Scenario, seed: u64) -> ExcitationConfig {
 /// A simulated source: plant (closed or open loop), excitation, generator.
 pub struct SimSource {
     plant: Box<dyn Plant>,
+    input: Vec<f64>,
     excitation: Excitation,
     rng: ChaCha8Rng,
     out: Vec<f64>,
@@ -171,75 +95,40 @@ pub struct SimSource {
 }
 
 impl SimSource {
-    /// Builds run `index` of `kind` of the scenario.
-    pub fn new(sc: &Scenario, index: u64, kind: RunKind) -> Result<SimSource, AppError> {
-        let dt = sc.plant.dt;
-        let faults = fault_schedule(sc, kind);
-        let rng = run_rng(sc.run.seed, index, kind);
+    /// Builds run `index` of `kind` of the experiment: its plant (from the plant plug-in), the
+    /// excitation and the run's generator.
+    pub fn new(exp: &Experiment, index: u64, kind: RunKind) -> Result<SimSource, AppError> {
+        let dt = exp.dt;
+        let rng = run_rng(exp.seed, index, kind);
         // The excitation noise (if any) gets its own seed, derived from the run's stream.
-        let exc_seed = sc
-            .run
+        let exc_seed = exp
             .seed
             .wrapping_mul(0x9e37_79b9_7f4a_7c15)
             .wrapping_add(stream(index, kind));
-        let excitation = Excitation::new(&excitation_config(sc, exc_seed), dt)?;
-        let c = &sc.controller;
-        let (plant, y_index, u_index): (Box<dyn Plant>, usize, Option<usize>) =
-            match sc.plant.variant {
-                PlantVariant::DcMotor => {
-                    let motor = DcMotor::new(DcMotorConfig {
-                        dt,
-                        params: dc_params(sc),
-                        faults,
-                    })?;
-                    let ol = OpenLoop::new(
-                        motor,
-                        OpenLoopConfig {
-                            allow_unstable: false,
-                            noise_std: sc.noise.gap_std,
-                        },
-                    )?;
-                    (Box::new(ol), 0, None)
-                }
-                v => {
-                    let variant = match v {
-                        PlantVariant::Paper => MlvVariant::Paper,
-                        PlantVariant::Linearised => MlvVariant::Linearised,
-                        _ => MlvVariant::Nonlinear,
-                    };
-                    let mlv = Mlv::new(MlvConfig {
-                        variant,
-                        dt,
-                        params: mlv_params(sc),
-                        nsub: sc.plant.nsub as usize,
-                        v0_tracks: sc.plant.v0_tracks,
-                        faults,
-                    })?;
-                    let cl = ClosedLoop::new(
-                        mlv,
-                        ClosedLoopConfig {
-                            controller: PidConfig {
-                                kp: c.kp,
-                                ki: c.ki,
-                                kd: c.kd,
-                                tau: c.tau,
-                                kc: c.kc,
-                            },
-                            noise_std: sc.noise.gap_std,
-                            allow_unstable: false,
-                        },
-                    )?;
-                    (Box::new(cl), closed_loop::Y_MEAS, Some(closed_loop::U))
-                }
-            };
-        let n = plant.n_outputs();
+        let excitation = Excitation::new(&excitation_config(&exp.excitation, exc_seed), dt)?;
+        let sim = exp.plant.build(&PlantContext {
+            dt,
+            faults: exp.faults_of(kind),
+            noise_std: exp.noise_std,
+        })?;
+        let n = sim.plant.n_outputs();
+        if sim.measured >= n || sim.applied.is_some_and(|u| u >= n) || sim.plant.n_inputs() == 0 {
+            return Err(AppError::Internal(format!(
+                "plant `{}` names output {} / {:?} of {n} outputs and takes {} inputs",
+                exp.plant.name(),
+                sim.measured,
+                sim.applied,
+                sim.plant.n_inputs()
+            )));
+        }
         Ok(SimSource {
-            plant,
+            input: vec![0.0; sim.plant.n_inputs()],
+            plant: sim.plant,
             excitation,
             rng,
             out: vec![0.0; n],
-            y_index,
-            u_index,
+            y_index: sim.measured,
+            u_index: sim.applied,
         })
     }
 }
@@ -252,7 +141,9 @@ impl Source for SimSource {
     #[inline]
     fn next(&mut self, k: u64) -> Result<Sample, AppError> {
         let w = self.excitation.value(k);
-        self.plant.step(k, &[w], &mut self.out, &mut self.rng)?;
+        self.input[0] = w;
+        self.plant
+            .step(k, &self.input, &mut self.out, &mut self.rng)?;
         let u = match self.u_index {
             Some(i) => self.out[i],
             None => w,

@@ -19,7 +19,7 @@
 //!   with the reference scenario's controller, PRBS excitation and 1 µm measurement noise
 //!   (fault-free), is fed to the `paper2` structure + RLS in each (realisation, scalar); the f64
 //!   record is rounded to the scalar at the ADC boundary only (as [`crate::detector::Detector`] does).
-//!   The estimator is the one the application pairs with the form ([`crate::pipeline::FormEstimator`]):
+//!   The estimator is the one the application pairs with the form ([`FormEstimator`]):
 //!   hybrid delta RLS for `delta`, shift RLS with λz = 1 − λT and P_shift(0) = (T·λz/Γ)·P_δ(0)
 //!   for `shift` and `direct` (SPEC 4.2), so in exact arithmetic all six runs produce the same θ̂
 //!   sequence. Two error measures, for each model parameter m ∈ {a0, a1, b0}, against the f64
@@ -72,21 +72,24 @@ use nalgebra::{Complex, DMatrix, Matrix3, SymmetricEigen, U3};
 
 use fdi_delta::sensitivity::{continuous_poles, worst_relative_pole_error};
 use fdi_delta::ss::charpoly;
-use fdi_delta::structure::{P0Scaling, Paper2, Paper2Config};
+use fdi_delta::structure::{P0Scaling, SecondOrder, SecondOrderConfig};
 use fdi_delta::tf::Tf;
 use fdi_delta::zoh::Zoh;
 use fdi_delta::{Domain, discretize_zoh};
-use fdi_estimators::RlsConfig;
+use fdi_estimators::{DeltaRls, ExpForgetting, RlsConfig, ShiftRls, shift_equivalent};
 use fdi_plants::{Mlv, MlvConfig};
-use fdi_traits::{Delta, DirectForm, Estimator, FdiError, ModelStructure, PMat, Real, Shift};
+use fdi_traits::{Delta, DirectForm, Estimator, FdiError, Form, ModelStructure, PMat, Real, Shift};
 
 use crate::detector::Source;
 use crate::error::AppError;
+use crate::experiment::{Experiment, Overrides};
 use crate::output::Staged;
-use crate::pipeline::FormEstimator;
 use crate::plot::{Line, Panel, save};
+use crate::plugins::estimators::RlsTable;
+use crate::plugins::mlv::MlvTable;
+use crate::plugins::structures::Paper2Table;
 use crate::scenario::Scenario;
-use crate::sim::{RunKind, SimSource, mlv_params};
+use crate::sim::{RunKind, SimSource};
 
 /// The default sweep of T (s): 10 ms to 10 µs, three points per decade.
 pub const DEFAULT_DTS: [f64; 10] = [1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5];
@@ -157,7 +160,7 @@ impl Default for WordlengthConfig {
             eval_window: 1.0,
             max_samples: 1_000_000,
             eta_max: 300.0,
-            scenario: Scenario::default(),
+            scenario: Scenario::default_scenario(),
         }
     }
 }
@@ -225,17 +228,86 @@ impl WordlengthConfig {
 
     /// The scenario of the point `dt`: the base with T, η, the PRBS chip period max(chip, T) and no
     /// fault.
-    pub fn scenario_at(&self, dt: f64) -> Scenario {
+    pub fn scenario_at(&self, dt: f64) -> Result<Scenario, AppError> {
         let mut sc = self.scenario.clone();
-        sc.plant.dt = dt;
-        sc.estimator.eta = self.eta(dt);
-        sc.excitation.chip_period = sc.excitation.chip_period.max(dt);
-        sc.fault.r_factor = 1.0;
-        sc.fault.l0_factor = 1.0;
-        sc.fault.b_factor = 1.0;
-        sc.fault.sensor_bias = 0.0;
-        sc.fault.sensor_drift = 0.0;
-        sc
+        let chip = sc.typed()?.excitation.chip_period.max(dt);
+        let bad = |reason: String| AppError::ConfigValue {
+            file: sc_origin(&self.scenario),
+            key: "wordlength".into(),
+            reason,
+        };
+        sc.set_number("run.dt", dt).map_err(bad)?;
+        sc.set_number("structure.paper2.eta", self.eta(dt))
+            .map_err(bad)?;
+        sc.set_number("excitation.chip_period", chip).map_err(bad)?;
+        sc.set("fault", toml::Value::Table(toml::Table::new()))
+            .map_err(bad)?;
+        Ok(sc)
+    }
+}
+
+fn sc_origin(sc: &Scenario) -> String {
+    sc.origin.clone()
+}
+
+/// The tables of the built-in plug-ins the study uses (MLV, `paper2`, `rls`), defaults filled in.
+pub fn tables(sc: &Scenario) -> Result<(MlvTable, Paper2Table, RlsTable), AppError> {
+    fn table<C: serde::de::DeserializeOwned + Default>(
+        sc: &Scenario,
+        key: &str,
+    ) -> Result<C, AppError> {
+        match sc.get(key) {
+            None => Ok(C::default()),
+            Some(v) => C::deserialize(v.clone()).map_err(|e| AppError::Config {
+                file: sc.origin.clone(),
+                line: sc.line_of(key),
+                column: 0,
+                message: format!("in `[{key}]`: {}", e.message()),
+            }),
+        }
+    }
+    Ok((
+        table(sc, "plant.mlv")?,
+        table(sc, "structure.paper2")?,
+        table(sc, "estimator.rls")?,
+    ))
+}
+
+/// The estimator a form implies in this study: the hybrid delta RLS for δ, the equivalent shift RLS
+/// (λz = 1 − λ·dt, P(0) = (dt·λz/Γ)·P_δ(0), SPEC 4.2) for the shift and direct forms.
+pub trait FormEstimator<T: Real>: Form {
+    /// The estimator type.
+    type E: Estimator<T = T, Np = U3>;
+    /// Builds it from the delta-form configuration and the forgetting rate λ (1/s).
+    fn estimator(cfg: RlsConfig<T, U3>, lambda: f64) -> Result<Self::E, AppError>;
+}
+
+impl<T: Real> FormEstimator<T> for Delta {
+    type E = DeltaRls<T, U3, ExpForgetting<T>>;
+    fn estimator(cfg: RlsConfig<T, U3>, lambda: f64) -> Result<Self::E, AppError> {
+        Ok(DeltaRls::new(cfg, ExpForgetting::rate(lambda))?)
+    }
+}
+
+fn shift_from_delta<T: Real>(
+    cfg: RlsConfig<T, U3>,
+    lambda: f64,
+) -> Result<ShiftRls<T, U3, ExpForgetting<T>>, AppError> {
+    let eq = shift_equivalent(&cfg, lambda)?;
+    Ok(ShiftRls::new(eq.config, eq.forgetting)?)
+}
+
+impl<T: Real> FormEstimator<T> for Shift {
+    type E = ShiftRls<T, U3, ExpForgetting<T>>;
+    fn estimator(cfg: RlsConfig<T, U3>, lambda: f64) -> Result<Self::E, AppError> {
+        shift_from_delta(cfg, lambda)
+    }
+}
+
+impl<T: Real> FormEstimator<T> for DirectForm {
+    type E = ShiftRls<T, U3, ExpForgetting<T>>;
+    fn estimator(cfg: RlsConfig<T, U3>, lambda: f64) -> Result<Self::E, AppError> {
+        shift_from_delta(cfg, lambda)
     }
 }
 
@@ -377,7 +449,7 @@ pub struct PaperModel {
 impl PaperModel {
     /// The model of the scenario's MLV constants (nominal, no fault).
     pub fn new(sc: &Scenario) -> Result<Self, AppError> {
-        let p = mlv_params(sc);
+        let p = tables(sc)?.0.params();
         let (a0, a1, b0, itm) = (p.a0(), p.a1(), p.b0(), 1.0 / p.tm());
         let num = vec![b0];
         let den = vec![1.0, a1 + itm, a0 + itm * a1, itm * a0];
@@ -449,7 +521,30 @@ pub struct Record {
 /// Simulates `n` samples of the fault-free closed loop of `sc` (run 0, `RunKind::Null` stream of
 /// its seed) in f64.
 pub fn simulate(sc: &Scenario, n: usize) -> Result<Record, AppError> {
-    let mut src = SimSource::new(sc, 0, RunKind::Null)?;
+    // The loop only: a structure without prefilter and no residual tests, so that the record does
+    // not depend on whether `paper2` can be built at this T (the runs below say so).
+    let mut loop_only = sc.clone();
+    let set = |sc: &mut Scenario, k: &str, v: toml::Value| {
+        sc.set(k, v).map_err(|reason| AppError::ConfigValue {
+            file: sc.origin.clone(),
+            key: k.into(),
+            reason,
+        })
+    };
+    set(
+        &mut loop_only,
+        "structure.kind",
+        toml::Value::String("full3".into()),
+    )?;
+    let eta = tables(sc)?.1.eta;
+    set(
+        &mut loop_only,
+        "structure.full3.eta",
+        toml::Value::Float(eta),
+    )?;
+    set(&mut loop_only, "tests.enabled", toml::Value::Array(vec![]))?;
+    let exp = Experiment::resolve(&crate::plugins::builtin(), &loop_only, Overrides::default())?;
+    let mut src = SimSource::new(&exp, 0, RunKind::Null)?;
     let mut u = Vec::with_capacity(n);
     let mut y = Vec::with_capacity(n);
     for k in 0..n as u64 {
@@ -457,11 +552,7 @@ pub fn simulate(sc: &Scenario, n: usize) -> Result<Record, AppError> {
         u.push(s.u);
         y.push(s.y);
     }
-    Ok(Record {
-        dt: sc.plant.dt,
-        u,
-        y,
-    })
+    Ok(Record { dt: exp.dt, u, y })
 }
 
 /// One estimation run over a record.
@@ -489,27 +580,24 @@ pub fn run_realisation<T, F>(
 ) -> Result<RunOutcome, AppError>
 where
     T: Real,
-    F: FormEstimator<T, 3>,
+    F: FormEstimator<T>,
 {
     let dt = rec.dt;
-    let m = &sc.plant.mlv;
-    let e = &sc.estimator;
-    let model = Paper2::<T, F>::new(Paper2Config {
-        eta: e.eta,
+    let (m, s, e) = tables(sc)?;
+    let model = SecondOrder::<T, F>::new(SecondOrderConfig {
+        eta: s.eta,
         dt,
-        tm: m.L0 / m.R,
-        ki: m.ki,
-        m: m.m,
+        tm: Some(s.tm.unwrap_or(m.L0 / m.R)),
     })?;
     let p0 = model.p0_diagonal(&P0Scaling {
-        p0: e.p0,
-        y_s: e.y_scale,
-        v_s: e.v_scale,
+        p0: s.p0,
+        y_s: s.y_scale,
+        v_s: s.u_scale,
     })?;
     let mut cfg = RlsConfig::new(T::lit(dt), PMat::<T, U3>::from_diagonal(&p0));
     cfg.alpha = T::lit(e.alpha);
     cfg.gamma = T::lit(e.gamma);
-    let mut est = F::estimator(cfg, e.lambda)?;
+    let mut est = F::estimator(cfg, e.forgetting.lambda)?;
     let n = rec.u.len().min(rec.y.len());
     let start = n.saturating_sub(eval);
     let mut out = RunOutcome {
@@ -636,7 +724,8 @@ fn runner(r: Realisation, f32_: bool) -> Runner {
 /// record, or NaN with the reason in `note` where the loop or the structure cannot run at this T.
 pub fn study_dt(dt: f64, cfg: &WordlengthConfig) -> Result<Vec<WordlengthRow>, AppError> {
     cfg.validate()?;
-    let sc = cfg.scenario_at(dt);
+    let sc = cfg.scenario_at(dt)?;
+    let (_, s_tab, e_tab) = tables(&sc)?;
     let model = PaperModel::new(&sc)?;
     let (n, eval) = cfg.samples(dt);
     let nan3 = [f64::NAN; 3];
@@ -711,8 +800,8 @@ pub fn study_dt(dt: f64, cfg: &WordlengthConfig) -> Result<Vec<WordlengthRow>, A
             dt,
             realisation: r,
             scalar: if is32 { "f32" } else { "f64" },
-            eta: sc.estimator.eta,
-            lambda: sc.estimator.lambda,
+            eta: s_tab.eta,
+            lambda: e_tab.forgetting.lambda,
             samples: n,
             eval_samples: eval,
             pole_error: pole,

@@ -135,7 +135,7 @@ fn print_default_is_a_valid_scenario() {
     let p = write(
         d.path(),
         "s.toml",
-        &text.replace("duration = 3.0", "duration = 1.2"),
+        &text.replace("duration = 3.0", "duration = 1.8"),
     );
     let out = d.path().join("o");
     ok(&[
@@ -219,7 +219,7 @@ fn scenario(dir: &Path, name: &str, body: &str) -> PathBuf {
 #[test]
 fn noise_free_runs_are_deterministic_and_delta_equals_shift() {
     let d = tempfile::tempdir().unwrap();
-    let base = "[run]\nduration = 1.6\n[noise]\ngap_std = 0.0\n[tests]\ncalibrate = false\n";
+    let base = "[run]\nduration = 1.6\n[noise]\nstd = 0.0\n[tests]\ncalibrate = false\n";
     let a = scenario(d.path(), "a.toml", base);
     let b = scenario(
         d.path(),
@@ -263,8 +263,9 @@ fn full3_isolates_single_faults() {
             d.path(),
             "f.toml",
             &format!(
-                "[plant]\nvariant = \"linearised\"\n[fault]\nR_factor = {r}\nL0_factor = {l}\n\
-                 [estimator]\nstructure = \"full3\"\n[tests]\ncalibrate = false\n"
+                "[plant]\nkind = \"mlv\"\n[plant.mlv]\nvariant = \"linearised\"\n\
+                 [fault.R]\nfactor = {r}\n[fault.L0]\nfactor = {l}\n\
+                 [structure]\nkind = \"full3\"\n[tests]\ncalibrate = false\n"
             ),
         );
         let o = d.path().join(want);
@@ -447,18 +448,47 @@ fn malformed_scenarios_exit_2_and_write_nothing() {
     let d = tempfile::tempdir().unwrap();
     let cases = [
         ("[run]\nseed = \"one\"\n", vec!["line 2", "seed"]),
-        ("[plant]\ndtt = 1e-4\n", vec!["line 2", "dtt"]),
-        ("[plant]\ndt = 0.0\n", vec!["plant.dt", "> 0"]),
-        ("[plant]\ndt = -1e-4\n", vec!["plant.dt"]),
+        ("[run]\ndtt = 1e-4\n", vec!["line 2", "dtt"]),
+        ("[run]\ndt = 0.0\n", vec!["run.dt", "> 0"]),
+        ("[run]\ndt = -1e-4\n", vec!["run.dt"]),
         (
-            "[estimator]\neta = 25000.0\n",
-            vec!["estimator.eta", "(0, 2)"],
+            "[structure.paper2]\neta = 25000.0\n",
+            vec!["structure.paper2.eta", "(0, 2)"],
         ),
         (
-            "[estimator]\nlambda = 20000.0\n",
-            vec!["estimator.lambda", "[0, 1)"],
+            "[estimator.rls.forgetting]\nlambda = 20000.0\n",
+            vec!["estimator.rls.forgetting.lambda", "[0, 1)"],
         ),
-        ("[tests]\nwindow = 1\n", vec!["tests.window"]),
+        ("[tests.chi2]\nwindow = 1\n", vec!["tests.chi2.window"]),
+        // Plug-in tables: unknown keys name the table, the key and the line.
+        (
+            "[plant.mlv]\nki = 44.0\nbogus = 1\n",
+            vec!["line 3", "plant.mlv", "bogus"],
+        ),
+        (
+            "[plant]\nkind = \"maglev\"\n",
+            vec!["plant.kind", "maglev", "\"mlv\"", "\"dc_motor\""],
+        ),
+        (
+            "[structure]\nkind = \"full4\"\n",
+            vec!["structure.kind", "full4", "\"paper2\"", "\"full3\""],
+        ),
+        (
+            "[estimator]\nkind = \"kalman\"\n",
+            vec!["estimator.kind", "kalman", "\"rls\"", "\"ud\""],
+        ),
+        (
+            "[fault.Rcoil]\nfactor = 1.5\n",
+            vec!["fault.Rcoil", "\"R\"", "\"L0\"", "sensor_bias"],
+        ),
+        (
+            "[plant]\nkind = \"dc_motor\"\n",
+            vec!["fault.L0", "\"R\"", "\"b\""],
+        ),
+        (
+            "[plant]\nvariant = \"paper\"\n",
+            vec!["plant.variant", "kind = \"mlv\""],
+        ),
         (
             "[tests]\nenabled = [\"chi3\"]\n",
             vec!["tests.enabled", "chi3"],
@@ -494,7 +524,7 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
     let s = scenario(
         d.path(),
         "s.toml",
-        "[run]\nduration = 2.0\n[fault]\ntime = 1.5\n[tests]\ncalibration_runs = 2\n",
+        "[run]\nduration = 2.0\n[fault]\nonset = 1.5\n[fault.R]\nfactor = 1.9\n[fault.L0]\nfactor = 1.9\n[tests]\ncalibration_runs = 2\n",
     );
     let sp = s.to_str().unwrap();
     let o = |n: &str| d.path().join(n).to_str().unwrap().to_string();
@@ -562,7 +592,7 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
     let sm = json(&Path::new(&o("t1")).join("summary.json"));
     for t in ["chi2", "fisher", "student"] {
         for th in ["nominal", "calibrated"] {
-            let x = &sm["tests"][t][th];
+            let x = &sm["points"][0]["tests"][t][th];
             for k in [
                 "detection_rate",
                 "detection_rate_ci95",
@@ -581,8 +611,9 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
             }
         }
     }
-    assert!(sm["estimates"]["before"]["a1"]["mean"].is_number());
-    assert!(sm["estimates"]["after"]["R"]["std"].is_number());
+    assert!(sm["points"][0]["estimates"]["before"]["a1"]["mean"].is_number());
+    assert!(sm["points"][0]["estimates"]["after"]["R"]["std"].is_number());
+    assert_eq!(sm["schema_version"], 2);
 }
 
 #[test]
@@ -591,7 +622,7 @@ fn montecarlo_sweep_writes_table_and_plots() {
     let s = scenario(
         d.path(),
         "s.toml",
-        "[run]\nduration = 1.8\n[tests]\ncalibrate = false\n[sweep]\nkey = \"fault.R_factor\"\nvalues = [1.0, 1.9]\n",
+        "[run]\nduration = 1.8\n[tests]\ncalibrate = false\n[sweep]\nkey = \"fault.R.factor\"\nvalues = [1.0, 1.9]\n",
     );
     let o = d.path().join("sw");
     ok(&[

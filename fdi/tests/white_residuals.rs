@@ -11,12 +11,11 @@ use nalgebra::{Const, Matrix1, Vector1};
 use rand::SeedableRng;
 
 use fdi::detector::{Detector, Recorded, run};
-use fdi::montecarlo::{RunRow, test_summary_at};
+use fdi::montecarlo::{RunRow, TestRow, threshold_stats};
 use fdi::observe::{DetectionTracker, Twin};
-use fdi::pipeline::test_specs;
-use fdi::scenario::Scenario;
 use fdi::sim::RunKind;
 use fdi_estimators::{DeltaRls, ExpForgetting, RlsConfig};
+use fdi_tests::{ChiSquareConfig, FisherConfig, Reference, StudentConfig, TestSpec};
 use fdi_traits::testing::standard_normal;
 use fdi_traits::{ModelStructure, Regression, StructureInfo};
 
@@ -45,8 +44,22 @@ impl ModelStructure for Gain {
 
 #[test]
 fn window_tests_have_their_nominal_size_on_white_residuals() {
-    let sc = Scenario::default(); // reference [0.5, 1) s at dt = 1e-4, window 100, α = 0.1
-    let specs = test_specs(&sc, 1).unwrap();
+    // The default scenario's tests: reference [0.5, 1) s at dt = 1e-4, window 100, α = 0.1.
+    let reference = Reference::seconds(0.5, 1.0, 1e-4).unwrap();
+    let specs = [
+        TestSpec::ChiSquare(ChiSquareConfig {
+            reference,
+            ..Default::default()
+        }),
+        TestSpec::Fisher(FisherConfig {
+            reference,
+            ..Default::default()
+        }),
+        TestSpec::Student(StudentConfig {
+            reference,
+            ..Default::default()
+        }),
+    ];
     let names: Vec<&str> = specs.iter().map(|s| s.name()).collect();
     assert_eq!(names, ["chi2", "fisher", "student"]);
     let model = Gain(StructureInfo {
@@ -58,7 +71,7 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
     });
     let runs = 40u64;
     let steps = 25_000u64;
-    let monitor = sc.sample(sc.tests.reference_end);
+    let monitor = 10_000;
     let mut rows = Vec::new();
     for i in 0..runs {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + i);
@@ -82,29 +95,28 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
             run: i,
             kind: RunKind::Null,
             tests: tracker
-                .nominal
+                .finish()
                 .iter()
-                .map(|c| {
-                    [
-                        f64::NAN,
-                        c.alarms_before as f64,
-                        c.decisions_before as f64,
-                        f64::NAN,
-                        f64::NAN,
-                        f64::NAN,
-                    ]
+                .map(|o| TestRow {
+                    first_alarm_s: f64::NAN,
+                    false_alarms: o.nominal.false_alarms,
+                    samples: o.nominal.trials,
+                    max_score: f64::NAN,
+                    first_alarm_s_cal: f64::NAN,
+                    false_alarms_cal: None,
                 })
                 .collect(),
-            model: vec![],
-            physical: vec![],
+            model_before: vec![],
+            model_after: vec![],
+            physical_before: vec![],
+            physical_after: vec![],
         });
     }
     let refs: Vec<&RunRow> = rows.iter().collect();
     for (t, name) in names.iter().enumerate() {
-        let s = test_summary_at(&refs, t, false, 0.999).unwrap();
-        let rate = s["false_alarm_rate"].as_f64().unwrap();
-        let ci = s["false_alarm_rate_ci95"].as_array().unwrap();
-        let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+        let s = threshold_stats(&refs, t, false, 0.999).unwrap();
+        let rate = s.false_alarm_rate.0;
+        let [lo, hi] = s.false_alarm_rate_ci95.unwrap();
         assert!(
             lo <= 0.1 && 0.1 <= hi,
             "{name}: per-sample false-alarm rate {rate:.4}, 99.9 % interval [{lo:.4}, {hi:.4}] excludes α = 0.1"

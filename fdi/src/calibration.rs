@@ -1,0 +1,120 @@
+//! Calibrated thresholds (SPEC 5): every residual test's statistics are collected on fault-free
+//! calibration runs (their own seed stream) and turned into an acceptance region of the test's own
+//! shape ([`TestPlugin::calibration_region`](crate::registry::TestPlugin::calibration_region)) for
+//! the experiment's target rate.
+//!
+//! How a calibrated threshold is then evaluated in a run depends on the test
+//! ([`TestPlugin::restarts_after_alarm`](crate::registry::TestPlugin::restarts_after_alarm)): a test
+//! whose statistic does not depend on its own alarms is evaluated exactly by reclassifying its
+//! nominal statistic ([`Twin::Bounds`]); a test that restarts after an alarm gets a second copy with
+//! the calibrated threshold ([`Twin::Bank`]).
+
+use rayon::prelude::*;
+
+use fdi_tests::Threshold;
+use fdi_tests::calibrate::{Calibrator, SketchConfig};
+use fdi_traits::Bounds;
+
+use crate::engine::BankEntry;
+use crate::error::AppError;
+use crate::experiment::Experiment;
+use crate::observe::{CalibrationCollector, Twin};
+use crate::progress::Progress;
+use crate::sim::{RunKind, SimSource};
+
+/// The nominal bank: every enabled test at its nominal threshold.
+pub fn nominal_bank(exp: &Experiment) -> Vec<BankEntry> {
+    exp.tests
+        .iter()
+        .map(|t| BankEntry {
+            test: t.clone(),
+            threshold: Threshold::Nominal,
+        })
+        .collect()
+}
+
+/// Calibrates every test on the experiment's fault-free calibration runs, in parallel (the result
+/// does not depend on the thread count: calibrators merge exactly). `None` when the experiment asks
+/// for no calibration.
+pub fn calibrate(exp: &Experiment, progress: &Progress) -> Result<Option<Vec<Bounds>>, AppError> {
+    let Some(plan) = exp.calibration else {
+        return Ok(None);
+    };
+    let runs = plan.runs as u64;
+    // Copies that never alarm: no alarm also means no restart, so a sequential test's statistic path
+    // is the unrestarted one.
+    let never = Threshold::Calibrated(Bounds::two_sided(f64::NEG_INFINITY, f64::INFINITY));
+    let bank: Vec<BankEntry> = exp
+        .tests
+        .iter()
+        .map(|t| BankEntry {
+            test: t.clone(),
+            threshold: never,
+        })
+        .collect();
+    let bar = progress.bar(runs, "calibration");
+    let fresh = || -> Result<Vec<Calibrator>, AppError> {
+        bank.iter()
+            .map(|_| Calibrator::new(SketchConfig::default()).map_err(AppError::from))
+            .collect()
+    };
+    let merged = (0..runs)
+        .into_par_iter()
+        .map(|i| -> Result<Vec<Calibrator>, AppError> {
+            let mut det = exp.factory.make(&bank)?;
+            let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
+            let mut col = CalibrationCollector::new(exp.monitor_start, fresh()?);
+            det.run(&mut src, exp.steps, &mut [&mut col])
+                .map_err(|e| e.in_run(i, RunKind::Calibration))?;
+            col.finish_run();
+            bar.inc(1);
+            Ok(col.calibrators)
+        })
+        .try_reduce(Vec::new, |mut a, b| {
+            if a.is_empty() {
+                return Ok(b);
+            }
+            for (x, y) in a.iter_mut().zip(&b) {
+                x.merge(y)?;
+            }
+            Ok(a)
+        })?;
+    bar.finish_and_clear();
+    let target = plan.target();
+    let bounds = exp
+        .tests
+        .iter()
+        .zip(&merged)
+        .map(|(t, c)| {
+            c.bounds(t.calibration_region(), target)
+                .map_err(|e| AppError::Calibration {
+                    test: t.name().to_string(),
+                    message: e.to_string(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Some(bounds))
+}
+
+/// The bank (nominal tests first) and how each nominal test's calibrated threshold is evaluated.
+pub fn bank_with_calibration(
+    exp: &Experiment,
+    cal: Option<&[Bounds]>,
+) -> (Vec<BankEntry>, Vec<Twin>) {
+    let mut bank = nominal_bank(exp);
+    let mut twins = vec![Twin::None; bank.len()];
+    if let Some(bounds) = cal {
+        for (i, (t, b)) in exp.tests.iter().zip(bounds).enumerate() {
+            twins[i] = if t.restarts_after_alarm() {
+                bank.push(BankEntry {
+                    test: t.clone(),
+                    threshold: Threshold::Calibrated(*b),
+                });
+                Twin::Bank(bank.len() - 1)
+            } else {
+                Twin::Bounds(*b)
+            };
+        }
+    }
+    (bank, twins)
+}

@@ -1,0 +1,412 @@
+//! The command line: [`Cli`], a builder that registers plug-ins and then runs every subcommand
+//! (`reproduce`, `run`, `estimate`, `montecarlo` with sweeps and shards, `merge`, `discretize`,
+//! `scenario`, `plugins`, `wordlength`) for them.
+//!
+//! A downstream crate gets the whole application for its own plug-ins in one line:
+//!
+//! ```no_run
+//! # use fdi::plugins::{mlv::MlvPlant, tests::StudentTest};
+//! # type Tank = MlvPlant; type Ewma = StudentTest;
+//! fn main() -> std::process::ExitCode {
+//!     fdi::Cli::default().plant::<Tank>().test::<Ewma>().main()
+//! }
+//! ```
+//!
+//! The commands are thin: each parses its arguments, resolves the scenario once into an
+//! [`Experiment`] and calls the library ([`crate::run`], [`crate::montecarlo`]).
+
+mod study;
+mod tools;
+
+use std::ffi::OsString;
+use std::marker::PhantomData;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::AppError;
+use crate::experiment::{Experiment, Overrides};
+use crate::plugins::{BuiltinEstimators, BuiltinStructures, builtin};
+use crate::progress::Progress;
+use crate::recorded::NanPolicy;
+use crate::registry::{
+    EstimatorList, EstimatorPlugin, PlantPlugin, Registry, StructureList, StructurePlugin,
+    TestPlugin,
+};
+use crate::run::{Signal, run_experiment};
+use crate::scenario::Scenario;
+
+pub use tools::Method;
+
+/// The `fdi` application with its registered plug-ins (`Ss` and `Es` are the type-level lists of
+/// structures and estimators; plants and residual tests are kept as trait objects).
+pub struct Cli<Ss = BuiltinStructures, Es = BuiltinEstimators> {
+    registry: Registry,
+    _lists: PhantomData<fn() -> (Ss, Es)>,
+}
+
+impl Default for Cli {
+    /// Every built-in plug-in ([`crate::plugins::builtin`]).
+    fn default() -> Self {
+        Cli {
+            registry: builtin(),
+            _lists: PhantomData,
+        }
+    }
+}
+
+impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
+    /// Registers a plant (replacing a registered one of the same name).
+    pub fn plant<P: PlantPlugin>(mut self) -> Self {
+        self.registry.add_plant::<P>();
+        self
+    }
+
+    /// Registers a residual test (replacing a registered one of the same name).
+    pub fn test<P: TestPlugin>(mut self) -> Self {
+        self.registry.add_test::<P>();
+        self
+    }
+
+    /// Registers a model structure (it takes precedence over a registered one of the same name).
+    pub fn structure<S: StructurePlugin>(self) -> Cli<(S, Ss), Es> {
+        Cli {
+            registry: self.registry.rebind::<(S, Ss), Es>(),
+            _lists: PhantomData,
+        }
+    }
+
+    /// Registers an estimator (it takes precedence over a registered one of the same name).
+    pub fn estimator<E: EstimatorPlugin>(self) -> Cli<Ss, (E, Es)> {
+        Cli {
+            registry: self.registry.rebind::<Ss, (E, Es)>(),
+            _lists: PhantomData,
+        }
+    }
+
+    /// The registry (for library use: [`Experiment::resolve`], [`crate::montecarlo::simulate`]).
+    pub fn registry(&self) -> &Registry {
+        &self.registry
+    }
+
+    /// Parses the process's arguments and runs the command; prints errors and returns the exit code
+    /// (0 ok, 2 bad input, 1 internal failure).
+    pub fn main(self) -> ExitCode {
+        self.main_from(std::env::args_os())
+    }
+
+    /// [`Cli::main`] with the given arguments (the first is the program name).
+    pub fn main_from<I, T>(self, args: I) -> ExitCode
+    where
+        I: IntoIterator<Item = T>,
+        T: Into<OsString> + Clone,
+    {
+        let args = match Args::try_parse_from(args) {
+            Ok(a) => a,
+            Err(e) => {
+                // clap prints help/version to stdout (exit 0) and errors to stderr (exit 2).
+                let _ = e.print();
+                return ExitCode::from(e.exit_code().clamp(0, 255) as u8);
+            }
+        };
+        match self.execute(args.command) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(AppError::Io { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => {
+                // A closed stdout (`| head`) ends quietly, as grep does.
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(e.exit_code().clamp(0, 255) as u8)
+            }
+        }
+    }
+
+    /// Runs one parsed command.
+    pub fn execute(&self, command: Command) -> Result<(), AppError> {
+        let reg = &self.registry;
+        match command {
+            Command::Discretize {
+                num,
+                den,
+                dt,
+                method,
+            } => tools::discretize(&num, &den, &dt, method),
+            Command::Scenario { print_default } => {
+                if print_default {
+                    tools::print(crate::scenario::DEFAULT_TOML)?;
+                }
+                Ok(())
+            }
+            Command::Plugins { json } => tools::plugins(reg, json),
+            Command::Reproduce {
+                out,
+                seed,
+                duration,
+                quiet,
+            } => {
+                let sc = Scenario::default_scenario();
+                let exp = Experiment::resolve(
+                    reg,
+                    &sc,
+                    Overrides {
+                        seed,
+                        duration,
+                        dt: None,
+                    },
+                )
+                .map_err(|e| match e {
+                    AppError::ConfigValue { key, reason, .. } => AppError::ConfigValue {
+                        file: "command line".into(),
+                        key: if key == "run.duration" {
+                            "--duration".into()
+                        } else {
+                            key
+                        },
+                        reason,
+                    },
+                    e => e,
+                })?;
+                let o = run_experiment(&exp, Signal::Simulated, &out, Progress::new(quiet))?;
+                tools::finish_run(&o, quiet)
+            }
+            Command::Run {
+                scenario,
+                out,
+                quiet,
+            } => {
+                let sc = Scenario::load(&scenario)?;
+                let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
+                let o = run_experiment(&exp, Signal::Simulated, &out, Progress::new(quiet))?;
+                tools::finish_run(&o, quiet)
+            }
+            Command::Estimate {
+                data,
+                input,
+                output,
+                dt,
+                time,
+                config,
+                out,
+                nan,
+                quiet,
+            } => study::estimate(
+                reg,
+                &study::EstimateArgs {
+                    data,
+                    input,
+                    output,
+                    dt,
+                    time,
+                    config,
+                    out,
+                    nan,
+                    quiet,
+                },
+            ),
+            Command::Montecarlo {
+                scenario,
+                runs,
+                seed,
+                threads,
+                shard,
+                out,
+                quiet,
+            } => study::montecarlo(reg, &scenario, runs, seed, threads, &shard, &out, quiet),
+            Command::Merge { dirs, out } => study::merge(&dirs, &out),
+            Command::Wordlength { out, quiet } => {
+                let r = crate::wordlength::wordlength(&out, quiet)?;
+                if !quiet {
+                    tools::print(&r.table())?;
+                    tools::print(&format!("outputs in {}\n", out.display()))?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl Registry {
+    /// The same plants and tests with other structure and estimator lists.
+    pub fn rebind<Ss: StructureList, Es: EstimatorList>(self) -> Registry {
+        let mut r = Registry::with_lists::<Ss, Es>();
+        r.plants = self.plants;
+        r.tests = self.tests;
+        r
+    }
+}
+
+/// Fault detection and isolation by recursive parameter estimation in the delta operator.
+#[derive(Parser, Debug)]
+#[command(name = "fdi", version, about, long_about = None)]
+pub struct Args {
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Discretise a continuous transfer function by zero-order hold; print z and δ forms as JSON.
+    #[command(
+        after_help = "Example:\n  fdi discretize --num 1 --den 1,3,2 --dt 0.01\n\n\
+        Coefficients in descending powers of s; output denominators are monic, descending powers."
+    )]
+    Discretize {
+        /// Numerator coefficients, descending powers of s (comma separated).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
+        num: Vec<String>,
+        /// Denominator coefficients, descending powers of s (comma separated).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
+        den: Vec<String>,
+        /// Sampling period, s.
+        #[arg(long, allow_hyphen_values = true)]
+        dt: String,
+        /// Discretisation method.
+        #[arg(long, default_value = "zoh")]
+        method: Method,
+    },
+    /// Print the default scenario (the paper's experiment) as commented TOML.
+    #[command(after_help = "Example:\n  fdi scenario --print-default > my.toml")]
+    Scenario {
+        /// Print the default scenario.
+        #[arg(long, required = true)]
+        print_default: bool,
+    },
+    /// List every registered plant, structure, estimator and residual test with its table.
+    #[command(after_help = "Example:\n  fdi plugins\n  fdi plugins --json")]
+    Plugins {
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reproduce the paper's experiment (SPEC 7): summary.json, trajectory.csv and figures.
+    #[command(after_help = "Example:\n  fdi reproduce --out out/reproduce --seed 1")]
+    Reproduce {
+        /// Output directory.
+        #[arg(long, default_value = "out/reproduce")]
+        out: PathBuf,
+        /// Master seed (overrides the default scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Run length in s (overrides the default 3 s; for quick looks).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run any scenario file like `reproduce`.
+    #[command(
+        after_help = "Example:\n  fdi scenario --print-default > s.toml && fdi run s.toml --out out/s"
+    )]
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run the structure, estimator and residual tests on your own recorded CSV data.
+    #[command(
+        after_help = "Example:\n  fdi estimate --data rec.csv --input dv --output y --time t --out out/rec\n\n\
+        The scenario file given with --config supplies [plant] (for its identification and physical \
+        map), [structure], [estimator], [tests] and [report]; its [fault] onset (if any) marks where \
+        'before' ends in the report."
+    )]
+    Estimate {
+        /// CSV file with a header line.
+        #[arg(long)]
+        data: PathBuf,
+        /// Input column (the applied input, e.g. Δv).
+        #[arg(long)]
+        input: String,
+        /// Output column (the measured output, e.g. Δz).
+        #[arg(long)]
+        output: String,
+        /// Sampling period, s (or give --time).
+        #[arg(long, conflicts_with = "time", required_unless_present = "time")]
+        dt: Option<f64>,
+        /// Time column, s (uniformly sampled).
+        #[arg(long)]
+        time: Option<String>,
+        /// Scenario file for the plant/structure/estimator/tests/report settings.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out/estimate")]
+        out: PathBuf,
+        /// What to do with NaN/inf/empty cells.
+        #[arg(long, value_enum, default_value = "error")]
+        nan: NanPolicy,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Monte Carlo study: N fault and N fault-free runs (optionally swept), detection statistics.
+    #[command(
+        after_help = "Examples:\n  fdi montecarlo s.toml --runs 200 --out out/mc\n  \
+        fdi montecarlo s.toml --runs 1000 --shard 0/4 --out out/mc-0   # one of four shards\n  \
+        fdi merge out/mc-0 out/mc-1 out/mc-2 out/mc-3 --out out/mc\n\n\
+        Results are bit-identical for any --threads and any sharding."
+    )]
+    Montecarlo {
+        /// Scenario file (TOML); may contain a [sweep] section.
+        scenario: PathBuf,
+        /// Runs per kind (fault and fault-free) and sweep point.
+        #[arg(long)]
+        runs: u64,
+        /// Master seed (overrides run.seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run only shard I of N (run indices i with i mod N = I), e.g. 0/4.
+        #[arg(long, default_value = "0/1")]
+        shard: String,
+        /// Output directory.
+        #[arg(long, default_value = "out/montecarlo")]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs.
+    #[command(after_help = "Example:\n  fdi wordlength --out out/wordlength\n\n\
+        Writes wordlength.csv (pole error, parameter error against the f64 delta run, regressor \
+        conditioning per T, realisation and scalar) and wordlength.png; see docs/numerics.md.")]
+    Wordlength {
+        /// Output directory.
+        #[arg(long, default_value = "out/wordlength")]
+        out: PathBuf,
+        /// No progress output, no table.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Merge shard directories of one study into what an unsharded run writes.
+    #[command(after_help = "Example:\n  fdi merge out/mc-0 out/mc-1 --out out/mc")]
+    Merge {
+        /// Shard directories written by `fdi montecarlo --shard`.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}

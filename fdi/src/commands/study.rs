@@ -1,0 +1,191 @@
+//! `fdi estimate`, `fdi montecarlo` and `fdi merge`.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::AppError;
+use crate::experiment::{Experiment, Overrides};
+use crate::montecarlo::{self, StudyOptions, StudySummary, parse_shard};
+use crate::progress::Progress;
+use crate::recorded::{self, NanPolicy, TimeBase};
+use crate::registry::{Registry, Signal as Label, Signals};
+use crate::run::{Signal, run_experiment};
+use crate::scenario::Scenario;
+
+use super::tools::{finish_run, print};
+
+/// Arguments of `fdi estimate`.
+#[derive(Clone, Debug)]
+pub struct EstimateArgs {
+    /// CSV file.
+    pub data: PathBuf,
+    /// Input column.
+    pub input: String,
+    /// Output column.
+    pub output: String,
+    /// Sampling period.
+    pub dt: Option<f64>,
+    /// Time column.
+    pub time: Option<String>,
+    /// Settings file.
+    pub config: Option<PathBuf>,
+    /// Output directory.
+    pub out: PathBuf,
+    /// NaN policy.
+    pub nan: NanPolicy,
+    /// Quiet.
+    pub quiet: bool,
+}
+
+/// `fdi estimate`: the structure, estimator and tests on recorded data.
+pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
+    let sc = match &a.config {
+        Some(p) => Scenario::load(p)?,
+        None => {
+            // Recorded data has no fault unless the user marks one.
+            let mut sc = Scenario::default_scenario();
+            sc.set("fault", toml::Value::Table(toml::Table::new()))
+                .map_err(AppError::Internal)?;
+            sc
+        }
+    };
+    let time = match (&a.time, a.dt) {
+        (Some(c), _) => TimeBase::Column(c.clone()),
+        (None, Some(dt)) => TimeBase::Dt(dt),
+        (None, None) => return Err(AppError::Usage("give --dt or --time".into())),
+    };
+    let loaded = recorded::load(&a.data, &a.input, &a.output, &time, a.nan, 2)?;
+    let dt = loaded.data.dt;
+    let n = loaded.data.u.len();
+    let mut exp = Experiment::resolve(
+        reg,
+        &sc,
+        Overrides {
+            seed: None,
+            duration: Some(n as f64 * dt),
+            dt: Some(dt),
+        },
+    )?;
+    // Recorded data has no fault-free runs to calibrate on.
+    exp.calibration = None;
+    let need = (exp.monitor_start + 1).max(exp.reference.n_ref().unwrap_or(0) as u64);
+    let warm = exp.info().warmup;
+    let need = need.max(warm);
+    if (n as u64) < need {
+        return Err(AppError::Input {
+            file: a.data.display().to_string(),
+            message: format!(
+                "{n} samples at dt = {dt} s is fewer than the {need} needed (filter warm-up and the reference window ending at tests.reference_end = {} s)",
+                exp.file.tests.reference_end
+            ),
+        });
+    }
+    let split = if a.config.is_some() {
+        exp.fault_sample
+    } else {
+        None
+    };
+    let missing = loaded.missing;
+    let signals = Signals {
+        input: Label::new(format!("input {}", a.input), "-"),
+        output: Label::new(format!("output {}", a.output), "-"),
+    };
+    let outcome = run_experiment(
+        &exp,
+        Signal::Recorded {
+            data: loaded.data,
+            signals,
+            split,
+        },
+        &a.out,
+        Progress::new(a.quiet),
+    )?;
+    if !a.quiet && missing > 0 {
+        print(&format!("{missing} samples marked missing (--nan skip)\n"))?;
+    }
+    finish_run(&outcome, a.quiet)
+}
+
+/// `fdi montecarlo`.
+#[allow(clippy::too_many_arguments)]
+pub fn montecarlo(
+    reg: &Registry,
+    scenario: &Path,
+    runs: u64,
+    seed: Option<u64>,
+    threads: Option<usize>,
+    shard: &str,
+    out: &Path,
+    quiet: bool,
+) -> Result<(), AppError> {
+    let sc = Scenario::load(scenario)?;
+    let exp = Experiment::resolve(
+        reg,
+        &sc,
+        Overrides {
+            seed,
+            ..Overrides::default()
+        },
+    )?;
+    let opts = StudyOptions {
+        runs,
+        threads,
+        shard: parse_shard(shard)?,
+        progress: Progress::new(quiet),
+    };
+    let t0 = std::time::Instant::now();
+    let study = montecarlo::simulate(reg, &exp, &opts)?;
+    let secs = t0.elapsed().as_secs_f64();
+    let s = montecarlo::write(&study, out)?;
+    if !quiet {
+        print_study(&s)?;
+        print(&format!(
+            "{} runs in {secs:.2} s ({:.0} runs/s); outputs in {}\n",
+            study.rows.len(),
+            study.rows.len() as f64 / secs,
+            out.display()
+        ))?;
+    }
+    Ok(())
+}
+
+/// `fdi merge`.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), AppError> {
+    let study = montecarlo::merge(dirs)?;
+    let s = montecarlo::write(&study, out)?;
+    print_study(&s)?;
+    print(&format!(
+        "merged {} shards into {}\n",
+        dirs.len(),
+        out.display()
+    ))
+}
+
+fn print_study(s: &StudySummary) -> Result<(), AppError> {
+    let f = |v: Option<f64>| v.map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into());
+    let mut o = String::new();
+    for p in &s.points {
+        if !s.sweep_keys.is_empty() {
+            o.push_str(&format!(
+                "sweep point {:?} = {:?}\n",
+                s.sweep_keys, p.values
+            ));
+        }
+        o.push_str("test        threshold   detection  P(FA/run)  FA/sample  delay median s\n");
+        for (name, t) in &p.tests {
+            for (th, x) in [
+                ("nominal", Some(&t.nominal)),
+                ("calibrated", t.calibrated.as_ref()),
+            ] {
+                let Some(x) = x else { continue };
+                o.push_str(&format!(
+                    "{name:<10}  {th:<10}  {:<9}  {:<9}  {:<9}  {}\n",
+                    f(x.detection_rate),
+                    f(x.p_false_alarm_per_run),
+                    f(Some(x.false_alarm_rate.0).filter(|v| v.is_finite())),
+                    f(x.delay_median_s)
+                ));
+            }
+        }
+    }
+    print(&o)
+}

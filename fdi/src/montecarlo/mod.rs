@@ -1,0 +1,539 @@
+//! Monte Carlo detection studies (`fdi montecarlo`, `fdi merge`), SPEC 8.
+//!
+//! A study runs, for every sweep point, `N` fault runs and `N` fault-free ("null") runs of an
+//! experiment in parallel (rayon). Run `i` of kind `fault`/`null` draws its noise from a generator
+//! that depends only on (master seed, i, kind) ([`crate::sim::run_rng`]), so every run is the same
+//! whatever the thread count or sharding. Calibrated thresholds come from separate fault-free
+//! calibration runs (their own seed stream), computed identically in every shard.
+//!
+//! Each run is reduced to one typed row of `runs.csv` ([`rows`]) as it finishes; nothing per sample
+//! outlives its run. `summary.json` ([`summary`]) is a pure function of the sorted rows and the
+//! study's metadata (`shard.json`), which is what makes [`merge`] produce exactly the files an
+//! unsharded study writes.
+//!
+//! ROC: the score of a run is its largest exceedance of the nominal acceptance region
+//! (`fdi_tests::scoring::exceedance`) over the monitoring period (null) or the detection horizon
+//! (fault), so the ROC (detection rate vs per-run false-alarm probability as the threshold on the
+//! score moves) comes from the rows alone.
+
+pub mod figures;
+pub mod rows;
+pub mod summary;
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::calibration::{bank_with_calibration, calibrate};
+use crate::error::AppError;
+use crate::experiment::Experiment;
+use crate::observe::{DetectionTracker, ScoreTracker, WindowMeans};
+use crate::output::Staged;
+use crate::progress::Progress;
+use crate::registry::Registry;
+use crate::report::{PluginsUsed, Region};
+use crate::run::{plugins_used, scenario_json};
+use crate::sim::{RunKind, SimSource};
+
+pub use rows::{Layout, RunRow, TestRow};
+pub use summary::{StudySummary, ThresholdStats, threshold_stats};
+
+/// Options of a study.
+#[derive(Clone, Copy, Debug)]
+pub struct StudyOptions {
+    /// Runs per kind per sweep point.
+    pub runs: u64,
+    /// Worker threads (None: rayon's default).
+    pub threads: Option<usize>,
+    /// This shard (index, count): run indices i with i mod count = index.
+    pub shard: (u64, u64),
+    /// Progress bars.
+    pub progress: Progress,
+}
+
+/// Parses `I/N` (0 ≤ I < N).
+pub fn parse_shard(s: &str) -> Result<(u64, u64), AppError> {
+    let bad = || {
+        AppError::Usage(format!(
+            "--shard: expected I/N with 0 ≤ I < N (e.g. 0/4), got `{s}`"
+        ))
+    };
+    let (a, b) = s.split_once('/').ok_or_else(bad)?;
+    let i: u64 = a.trim().parse().map_err(|_| bad())?;
+    let n: u64 = b.trim().parse().map_err(|_| bad())?;
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+/// What identifies a study (equal in every shard of it), stored in `shard.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StudyMeta {
+    /// fdi's version.
+    pub fdi_version: String,
+    /// The scenario document.
+    pub scenario: serde_json::Value,
+    /// Which plug-ins ran.
+    pub plugins: PluginsUsed,
+    /// Runs per kind and point.
+    pub runs: u64,
+    /// Master seed.
+    pub seed: u64,
+    /// Values of the swept keys, per point.
+    pub point_values: Vec<Vec<f64>>,
+    /// Calibrated region of each test, per point.
+    pub thresholds: Vec<BTreeMap<String, Option<Region>>>,
+}
+
+/// `shard.json`: a shard's place in its study.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardFile {
+    /// Always [`SHARD_FORMAT`].
+    pub format: String,
+    /// Layout version.
+    pub schema_version: u32,
+    /// This shard: index and count (`[0, 1]` for an unsharded or merged study).
+    pub shard: [u64; 2],
+    /// The columns of `runs.csv`.
+    pub layout: Layout,
+    /// The study.
+    pub meta: StudyMeta,
+}
+
+/// The format tag of `shard.json`.
+pub const SHARD_FORMAT: &str = "fdi-montecarlo-shard";
+
+/// Everything a shard computed: the rows and what is needed to summarise them.
+#[derive(Clone, Debug)]
+pub struct Study {
+    /// Column layout.
+    pub layout: Layout,
+    /// Rows sorted by (point, run, kind).
+    pub rows: Vec<RunRow>,
+    /// The study's identity.
+    pub meta: StudyMeta,
+    /// This shard (index, count).
+    pub shard: (u64, u64),
+}
+
+/// The sweep points of an experiment: (values of the swept keys, the experiment at that point).
+pub fn points(reg: &Registry, exp: &Experiment) -> Result<Vec<(Vec<f64>, Experiment)>, AppError> {
+    let Some(sw) = exp.file.sweep.clone() else {
+        return Ok(vec![(Vec::new(), clone_experiment(reg, exp)?)]);
+    };
+    let mut out = Vec::new();
+    for &v in &sw.values {
+        let e1 = exp.with_key(reg, &sw.key, v)?;
+        match &sw.key2 {
+            None => out.push((vec![v], e1)),
+            Some(k2) => {
+                for &v2 in &sw.values2 {
+                    out.push((vec![v, v2], e1.with_key(reg, k2, v2)?));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn clone_experiment(reg: &Registry, exp: &Experiment) -> Result<Experiment, AppError> {
+    Experiment::resolve(
+        reg,
+        &exp.scenario,
+        crate::experiment::Overrides {
+            seed: Some(exp.seed),
+            ..Default::default()
+        },
+    )
+}
+
+struct PointResult {
+    layout: Layout,
+    rows: Vec<RunRow>,
+    thresholds: BTreeMap<String, Option<Region>>,
+}
+
+fn simulate_point(
+    exp: &Experiment,
+    point: usize,
+    opts: &StudyOptions,
+    bar: &indicatif::ProgressBar,
+) -> Result<PointResult, AppError> {
+    let n = exp.tests.len();
+    let cal = calibrate(exp, &Progress::new(true))?;
+    let (bank, twins) = bank_with_calibration(exp, cal.as_deref());
+    let names: Vec<String> = exp.factory.make(&bank)?.test_names()[..n].to_vec();
+    let info = exp.info().clone();
+    let dt = exp.dt;
+    let steps = exp.steps;
+    let kf = exp.fault_sample.unwrap_or(steps);
+    let monitor = exp.monitor_start;
+    let win = exp.estimate_window;
+    let before_end = kf.min(steps);
+    let before = (before_end.saturating_sub(win), before_end);
+    let after = (steps.saturating_sub(win), steps);
+    let (shard, shards) = opts.shard;
+    let indices: Vec<(u64, RunKind)> = (0..opts.runs)
+        .filter(|i| i % shards == shard)
+        .flat_map(|i| [(i, RunKind::Fault), (i, RunKind::Null)])
+        .collect();
+    let n_model = info.model_names.len();
+    let n_phys = info.physical_names.len();
+    let n_params = exp.n_params();
+    let mut rows: Vec<RunRow> = indices
+        .par_iter()
+        .map(|&(i, kind)| -> Result<RunRow, AppError> {
+            let go = || -> Result<RunRow, AppError> {
+                let mut det = exp.factory.make(&bank)?;
+                let mut src = SimSource::new(exp, i, kind)?;
+                let fault = (kind == RunKind::Fault)
+                    .then_some(kf)
+                    .filter(|&k| k < steps);
+                let mut tracker = DetectionTracker::new(monitor, fault, exp.horizon, twins.clone());
+                let mut means = WindowMeans::new(before, after, n_params, n_model);
+                let (from, to) = match kind {
+                    RunKind::Fault => (kf.max(monitor), kf.saturating_add(exp.horizon)),
+                    _ => (monitor, steps),
+                };
+                let mut scores = ScoreTracker::new(from, to, n);
+                det.run(
+                    &mut src,
+                    steps,
+                    &mut [&mut tracker, &mut means, &mut scores],
+                )?;
+                let delay = |o: &fdi_tests::metrics::RunOutcome| match o.detection_delay {
+                    Some(d) => d as f64 * dt,
+                    None => f64::NAN,
+                };
+                let tests = tracker
+                    .finish()
+                    .iter()
+                    .zip(&scores.max)
+                    .map(|(o, &max_score)| TestRow {
+                        first_alarm_s: delay(&o.nominal),
+                        false_alarms: o.nominal.false_alarms,
+                        samples: o.nominal.trials,
+                        max_score,
+                        first_alarm_s_cal: o.calibrated.as_ref().map(delay).unwrap_or(f64::NAN),
+                        false_alarms_cal: o.calibrated.map(|c| c.false_alarms),
+                    })
+                    .collect();
+                let model = |w: usize| {
+                    means
+                        .model_mean(w)
+                        .unwrap_or_else(|| vec![f64::NAN; n_model])
+                };
+                let phys = |w: usize| -> Vec<f64> {
+                    means
+                        .theta_mean(w)
+                        .and_then(|th| det.physical_of(&th).ok())
+                        .unwrap_or_else(|| vec![f64::NAN; n_phys])
+                };
+                bar.inc(1);
+                Ok(RunRow {
+                    point,
+                    run: i,
+                    kind,
+                    tests,
+                    model_before: model(0),
+                    model_after: model(1),
+                    physical_before: phys(0),
+                    physical_after: phys(1),
+                })
+            };
+            go().map_err(|e| e.in_run(i, kind))
+        })
+        .collect::<Result<_, _>>()?;
+    rows.sort_by_key(|r| r.key());
+    let thresholds = names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| (name.clone(), cal.as_ref().map(|c| Region::from(c[i]))))
+        .collect();
+    let keys = exp
+        .file
+        .sweep
+        .as_ref()
+        .map(|s| {
+            let mut k = vec![s.key.clone()];
+            k.extend(s.key2.clone());
+            k
+        })
+        .unwrap_or_default();
+    Ok(PointResult {
+        layout: Layout {
+            keys,
+            tests: names,
+            model: info.model_names.iter().map(|s| s.to_string()).collect(),
+            physical: info.physical_names.iter().map(|s| s.to_string()).collect(),
+        },
+        rows,
+        thresholds,
+    })
+}
+
+/// Runs the study (this shard) and returns it, without writing.
+pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result<Study, AppError> {
+    if opts.runs == 0 {
+        return Err(AppError::Usage("--runs must be ≥ 1".into()));
+    }
+    if opts.threads == Some(0) {
+        return Err(AppError::Usage("--threads must be ≥ 1".into()));
+    }
+    let pts = points(reg, exp)?;
+    let (shard, shards) = opts.shard;
+    let mine = (0..opts.runs).filter(|i| i % shards == shard).count() as u64;
+    let bar = opts.progress.bar(2 * mine * pts.len() as u64, "montecarlo");
+    let work = || -> Result<Study, AppError> {
+        let mut layout: Option<Layout> = None;
+        let mut rows = Vec::new();
+        let mut thresholds = Vec::new();
+        let mut point_values = Vec::new();
+        for (p, (values, pexp)) in pts.iter().enumerate() {
+            let r = simulate_point(pexp, p, opts, &bar)?;
+            match &layout {
+                None => layout = Some(r.layout.clone()),
+                Some(l) if *l != r.layout => {
+                    return Err(AppError::Usage(
+                        "sweep points produce different column layouts (a swept key changes the structure or the tests)".into(),
+                    ));
+                }
+                Some(_) => {}
+            }
+            rows.extend(r.rows);
+            thresholds.push(r.thresholds);
+            point_values.push(values.clone());
+        }
+        bar.finish_and_clear();
+        let layout = layout.ok_or_else(|| AppError::Internal("a study without points".into()))?;
+        Ok(Study {
+            layout,
+            rows,
+            meta: StudyMeta {
+                fdi_version: env!("CARGO_PKG_VERSION").to_string(),
+                scenario: scenario_json(exp),
+                plugins: plugins_used(exp),
+                runs: opts.runs,
+                seed: exp.seed,
+                point_values,
+                thresholds,
+            },
+            shard: opts.shard,
+        })
+    };
+    match opts.threads {
+        Some(k) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(k)
+                .build()
+                .map_err(|e| AppError::Usage(format!("--threads {k}: {e}")))?;
+            pool.install(work)
+        }
+        None => work(),
+    }
+}
+
+fn sweep_table(study: &Study, s: &StudySummary) -> String {
+    let mut out = String::from("point");
+    for k in &study.layout.keys {
+        write!(out, ",{k}").ok();
+    }
+    for t in &study.layout.tests {
+        for th in ["nominal", "calibrated"] {
+            write!(
+                out,
+                ",{t}_{th}_detection_rate,{t}_{th}_p_false_alarm_per_run,{t}_{th}_false_alarm_rate,{t}_{th}_delay_median_s"
+            )
+            .ok();
+        }
+    }
+    out.push('\n');
+    let f = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_else(|| "NaN".into());
+    for (p, pt) in s.points.iter().enumerate() {
+        write!(out, "{p}").ok();
+        for v in &pt.values {
+            write!(out, ",{v}").ok();
+        }
+        for t in &study.layout.tests {
+            let ts = &pt.tests[t];
+            for x in [Some(&ts.nominal), ts.calibrated.as_ref()] {
+                match x {
+                    Some(x) => write!(
+                        out,
+                        ",{},{},{},{}",
+                        f(x.detection_rate),
+                        f(x.p_false_alarm_per_run),
+                        f(Some(x.false_alarm_rate.0).filter(|v| v.is_finite())),
+                        f(x.delay_median_s)
+                    )
+                    .ok(),
+                    None => write!(out, ",NaN,NaN,NaN,NaN").ok(),
+                };
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn json<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, AppError> {
+    serde_json::to_vec_pretty(v).map_err(|e| AppError::Internal(format!("{what}: {e}")))
+}
+
+/// Writes a study into `out` atomically: runs.csv, summary.json, shard.json (for `merge`),
+/// sweep.csv (with a sweep) and the figures. Returns the summary.
+pub fn write(study: &Study, out: &Path) -> Result<StudySummary, AppError> {
+    let s = summary::summary(study)?;
+    let staged = Staged::new(out)?;
+    let runs = staged.path("runs.csv");
+    let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
+    let w = rows::write_csv(
+        std::io::BufWriter::new(file),
+        &study.layout,
+        &study.meta.point_values,
+        &study.rows,
+    )
+    .map_err(|e| AppError::Internal(format!("runs.csv: {e}")))?;
+    w.into_inner()
+        .map_err(|e| AppError::io(&runs, e.into_error()))?;
+    staged.write("summary.json", &json(&s, "summary.json")?)?;
+    let shard = ShardFile {
+        format: SHARD_FORMAT.into(),
+        schema_version: summary::STUDY_SCHEMA_VERSION,
+        shard: [study.shard.0, study.shard.1],
+        layout: study.layout.clone(),
+        meta: study.meta.clone(),
+    };
+    staged.write("shard.json", &json(&shard, "shard.json")?)?;
+    if !study.layout.keys.is_empty() {
+        staged.write("sweep.csv", sweep_table(study, &s).as_bytes())?;
+    }
+    figures::figures(&staged.path(""), study, &s)?;
+    staged.commit()?;
+    Ok(s)
+}
+
+/// Reads a study directory written by [`write`].
+pub fn read(dir: &Path) -> Result<Study, AppError> {
+    let sj = dir.join("shard.json");
+    let input = |p: &Path, m: String| AppError::Input {
+        file: p.display().to_string(),
+        message: m,
+    };
+    let text = std::fs::read_to_string(&sj).map_err(|e| input(&sj, format!("cannot read: {e}")))?;
+    let shard: ShardFile = serde_json::from_str(&text).map_err(|e| {
+        input(
+            &sj,
+            format!("not an fdi montecarlo shard of this version ({e})"),
+        )
+    })?;
+    if shard.format != SHARD_FORMAT || shard.schema_version != summary::STUDY_SCHEMA_VERSION {
+        return Err(input(
+            &sj,
+            format!(
+                "format `{}` version {} is not `{SHARD_FORMAT}` version {}",
+                shard.format,
+                shard.schema_version,
+                summary::STUDY_SCHEMA_VERSION
+            ),
+        ));
+    }
+    let runs = dir.join("runs.csv");
+    let file = std::fs::File::open(&runs).map_err(|e| input(&runs, format!("cannot read: {e}")))?;
+    let rows = rows::read_csv(
+        std::io::BufReader::new(file),
+        &shard.layout,
+        &runs.display().to_string(),
+    )?;
+    Ok(Study {
+        layout: shard.layout,
+        rows,
+        meta: shard.meta,
+        shard: (shard.shard[0], shard.shard[1]),
+    })
+}
+
+/// Combines shards into exactly the study an unsharded run writes.
+pub fn merge(dirs: &[PathBuf]) -> Result<Study, AppError> {
+    let all = || {
+        dirs.iter()
+            .map(|d| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut it = dirs.iter();
+    let first = it
+        .next()
+        .ok_or_else(|| AppError::Usage("merge needs at least one directory".into()))?;
+    let mut study = read(first)?;
+    for d in it {
+        let s = read(d)?;
+        if s.layout != study.layout || s.meta != study.meta {
+            let what = if s.meta.scenario != study.meta.scenario {
+                "the scenario differs"
+            } else if s.meta.runs != study.meta.runs {
+                "the run count differs"
+            } else if s.meta.seed != study.meta.seed {
+                "the seed differs"
+            } else if s.meta.fdi_version != study.meta.fdi_version {
+                "it was written by another fdi version"
+            } else if s.meta.thresholds != study.meta.thresholds {
+                "the calibrated thresholds differ"
+            } else {
+                "the columns or sweep points differ"
+            };
+            return Err(AppError::Input {
+                file: d.display().to_string(),
+                message: format!(
+                    "this shard belongs to a different study than {}: {what}",
+                    first.display()
+                ),
+            });
+        }
+        study.rows.extend(s.rows);
+    }
+    study.rows.sort_by_key(|r| r.key());
+    for w in study.rows.windows(2) {
+        if w[0].key() == w[1].key() {
+            return Err(AppError::Input {
+                file: all(),
+                message: format!(
+                    "run {} ({}) of point {} appears in two shards",
+                    w[0].run,
+                    w[0].kind.name(),
+                    w[0].point
+                ),
+            });
+        }
+    }
+    let expected = 2 * study.meta.runs as usize * study.meta.point_values.len();
+    if study.rows.len() != expected {
+        return Err(AppError::Input {
+            file: all(),
+            message: format!(
+                "the shards hold {} runs, the study has {expected} ({} per kind and point): a shard is missing",
+                study.rows.len(),
+                study.meta.runs
+            ),
+        });
+    }
+    study.shard = (0, 1);
+    Ok(study)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shard_parsing() {
+        assert_eq!(parse_shard("1/4").unwrap(), (1, 4));
+        for bad in ["4/4", "x/2", "1", "1/0"] {
+            assert!(parse_shard(bad).is_err(), "{bad}");
+        }
+    }
+}

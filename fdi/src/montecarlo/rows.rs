@@ -1,0 +1,319 @@
+//! `runs.csv`: one typed row per run, written and read with the `csv` crate.
+//!
+//! Floats are written with Rust's shortest round-trip formatting and read back with the standard
+//! parser (correctly rounded), so a row survives a write/read cycle bit for bit; `NaN` marks a value
+//! that does not exist (no alarm, no calibration, a failed physical map).
+
+use std::io::{Read, Write};
+
+use crate::error::AppError;
+use crate::sim::RunKind;
+
+/// One test's result in one run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TestRow {
+    /// Delay of the first alarm within the horizon after the fault, s (NaN: none / null run).
+    pub first_alarm_s: f64,
+    /// False alarms in the monitored part before the fault.
+    pub false_alarms: u64,
+    /// Monitored decisions before the fault.
+    pub samples: u64,
+    /// Largest exceedance score (fault runs: within the horizon; null runs: the monitored part).
+    pub max_score: f64,
+    /// The delay under the calibrated threshold (NaN: none).
+    pub first_alarm_s_cal: f64,
+    /// False alarms under the calibrated threshold (`None`: not calibrated).
+    pub false_alarms_cal: Option<u64>,
+}
+
+impl TestRow {
+    /// Column suffixes, in order.
+    pub const COLUMNS: [&'static str; 6] = [
+        "first_alarm_s",
+        "false_alarms",
+        "samples",
+        "max_score",
+        "first_alarm_s_cal",
+        "false_alarms_cal",
+    ];
+
+    /// The delay and false alarms under one threshold.
+    pub fn under(&self, calibrated: bool) -> (f64, Option<u64>) {
+        if calibrated {
+            (self.first_alarm_s_cal, self.false_alarms_cal)
+        } else {
+            (self.first_alarm_s, Some(self.false_alarms))
+        }
+    }
+}
+
+/// One run's result (one row of `runs.csv`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunRow {
+    /// Sweep point index.
+    pub point: usize,
+    /// Run index.
+    pub run: u64,
+    /// Fault or null.
+    pub kind: RunKind,
+    /// Per test (layout order).
+    pub tests: Vec<TestRow>,
+    /// Model parameters: means over the "before" window, then the "after" window.
+    pub model_before: Vec<f64>,
+    /// Means over the "after" window.
+    pub model_after: Vec<f64>,
+    /// Physical parameters before (NaN where the map failed).
+    pub physical_before: Vec<f64>,
+    /// Physical parameters after.
+    pub physical_after: Vec<f64>,
+}
+
+impl RunRow {
+    /// after/before of each physical parameter.
+    pub fn physical_ratio(&self) -> Vec<f64> {
+        self.physical_after
+            .iter()
+            .zip(&self.physical_before)
+            .map(|(a, b)| a / b)
+            .collect()
+    }
+
+    /// The sort key of rows in a study.
+    pub fn key(&self) -> (usize, u64, RunKind) {
+        (self.point, self.run, self.kind)
+    }
+}
+
+/// The study's column layout.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Layout {
+    /// Swept keys.
+    pub keys: Vec<String>,
+    /// Test names (bank names).
+    pub tests: Vec<String>,
+    /// Model parameter names.
+    pub model: Vec<String>,
+    /// Physical parameter names.
+    pub physical: Vec<String>,
+}
+
+impl Layout {
+    /// The CSV header.
+    pub fn header(&self) -> Vec<String> {
+        let mut h: Vec<String> = ["point", "run", "kind"].map(String::from).to_vec();
+        h.extend(self.keys.iter().cloned());
+        for t in &self.tests {
+            for c in TestRow::COLUMNS {
+                h.push(format!("{t}_{c}"));
+            }
+        }
+        for w in ["before", "after"] {
+            for m in &self.model {
+                h.push(format!("{m}_{w}"));
+            }
+        }
+        for w in ["before", "after", "ratio"] {
+            for p in &self.physical {
+                h.push(format!("{p}_{w}"));
+            }
+        }
+        h
+    }
+
+    fn width(&self) -> usize {
+        3 + self.keys.len() + 6 * self.tests.len() + 2 * self.model.len() + 3 * self.physical.len()
+    }
+}
+
+fn float(v: f64) -> String {
+    format!("{v}")
+}
+
+/// Writes `runs.csv`: the header, then one row per run with the sweep values of its point.
+pub fn write_csv<W: Write>(
+    out: W,
+    layout: &Layout,
+    point_values: &[Vec<f64>],
+    rows: &[RunRow],
+) -> Result<W, csv::Error> {
+    let mut w = csv::WriterBuilder::new().from_writer(out);
+    w.write_record(layout.header())?;
+    let mut rec: Vec<String> = Vec::with_capacity(layout.width());
+    for r in rows {
+        rec.clear();
+        rec.push(r.point.to_string());
+        rec.push(r.run.to_string());
+        rec.push(r.kind.name().to_string());
+        if let Some(v) = point_values.get(r.point) {
+            rec.extend(v.iter().map(|x| float(*x)));
+        }
+        for t in &r.tests {
+            rec.push(float(t.first_alarm_s));
+            rec.push(t.false_alarms.to_string());
+            rec.push(t.samples.to_string());
+            rec.push(float(t.max_score));
+            rec.push(float(t.first_alarm_s_cal));
+            rec.push(
+                t.false_alarms_cal
+                    .map(|x| x.to_string())
+                    .unwrap_or_else(|| "NaN".into()),
+            );
+        }
+        for v in r
+            .model_before
+            .iter()
+            .chain(&r.model_after)
+            .chain(&r.physical_before)
+            .chain(&r.physical_after)
+        {
+            rec.push(float(*v));
+        }
+        for v in r.physical_ratio() {
+            rec.push(float(v));
+        }
+        w.write_record(&rec)?;
+    }
+    w.into_inner().map_err(|e| e.into_error().into())
+}
+
+/// Reads `runs.csv` written by [`write_csv`] with the expected `layout`; every problem names the
+/// file and the line.
+pub fn read_csv<R: Read>(input: R, layout: &Layout, file: &str) -> Result<Vec<RunRow>, AppError> {
+    let bad = |line: u64, m: String| AppError::Input {
+        file: file.into(),
+        message: format!("line {line}: {m}"),
+    };
+    let mut rd = csv::ReaderBuilder::new().from_reader(input);
+    let header: Vec<String> = rd
+        .headers()
+        .map_err(|e| bad(1, e.to_string()))?
+        .iter()
+        .map(String::from)
+        .collect();
+    if header != layout.header() {
+        return Err(bad(
+            1,
+            "the columns are not those of this study (shard.json and runs.csv disagree)".into(),
+        ));
+    }
+    let mut rows = Vec::new();
+    for rec in rd.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map(|p| p.line()).unwrap_or(0);
+            bad(line, e.to_string())
+        })?;
+        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        let cell = |i: usize| rec.get(i).unwrap_or("");
+        let num = |i: usize| -> Result<f64, AppError> {
+            cell(i).parse::<f64>().map_err(|_| {
+                bad(
+                    line,
+                    format!("column `{}`: `{}` is not a number", header[i], cell(i)),
+                )
+            })
+        };
+        let int = |i: usize| -> Result<u64, AppError> {
+            cell(i).parse::<u64>().map_err(|_| {
+                bad(
+                    line,
+                    format!("column `{}`: `{}` is not a count", header[i], cell(i)),
+                )
+            })
+        };
+        let point = int(0)? as usize;
+        let run = int(1)?;
+        let kind = match cell(2) {
+            "fault" => RunKind::Fault,
+            "null" => RunKind::Null,
+            k => return Err(bad(line, format!("kind `{k}` is neither fault nor null"))),
+        };
+        let mut i = 3 + layout.keys.len();
+        let mut tests = Vec::with_capacity(layout.tests.len());
+        for _ in &layout.tests {
+            tests.push(TestRow {
+                first_alarm_s: num(i)?,
+                false_alarms: int(i + 1)?,
+                samples: int(i + 2)?,
+                max_score: num(i + 3)?,
+                first_alarm_s_cal: num(i + 4)?,
+                false_alarms_cal: if cell(i + 5) == "NaN" {
+                    None
+                } else {
+                    Some(int(i + 5)?)
+                },
+            });
+            i += 6;
+        }
+        let mut take = |n: usize| -> Result<Vec<f64>, AppError> {
+            let v = (i..i + n).map(&num).collect::<Result<Vec<_>, _>>()?;
+            i += n;
+            Ok(v)
+        };
+        let (nm, np) = (layout.model.len(), layout.physical.len());
+        let model_before = take(nm)?;
+        let model_after = take(nm)?;
+        let physical_before = take(np)?;
+        let physical_after = take(np)?;
+        rows.push(RunRow {
+            point,
+            run,
+            kind,
+            tests,
+            model_before,
+            model_after,
+            physical_before,
+            physical_after,
+        });
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_round_trip_bit_for_bit() {
+        let layout = Layout {
+            keys: vec!["fault.R.factor".into()],
+            tests: vec!["chi2".into()],
+            model: vec!["a0".into()],
+            physical: vec!["R".into()],
+        };
+        let row = RunRow {
+            point: 0,
+            run: 7,
+            kind: RunKind::Null,
+            tests: vec![TestRow {
+                first_alarm_s: f64::NAN,
+                false_alarms: 3,
+                samples: 19_901,
+                max_score: 0.1 + 0.2,
+                first_alarm_s_cal: f64::NAN,
+                false_alarms_cal: None,
+            }],
+            model_before: vec![-0.9575326412727793],
+            model_after: vec![1e-300],
+            physical_before: vec![f64::NAN],
+            physical_after: vec![6.5],
+        };
+        let bytes = write_csv(
+            Vec::new(),
+            &layout,
+            &[vec![1.05]],
+            std::slice::from_ref(&row),
+        )
+        .unwrap();
+        let back = read_csv(bytes.as_slice(), &layout, "runs.csv").unwrap();
+        assert_eq!(back.len(), 1);
+        let b = &back[0];
+        assert_eq!(b.tests[0].max_score.to_bits(), (0.1f64 + 0.2).to_bits());
+        assert_eq!(
+            b.model_before[0].to_bits(),
+            (-0.9575326412727793f64).to_bits()
+        );
+        assert_eq!(b.tests[0].false_alarms_cal, None);
+        assert!(b.physical_before[0].is_nan());
+        assert_eq!(b.physical_after, row.physical_after);
+    }
+}

@@ -1,0 +1,322 @@
+//! `summary.json` of a study: a pure function of the sorted rows and the study's metadata, computed
+//! with the library's statistics (`fdi_tests::metrics` for Clopper–Pearson intervals and delays,
+//! `fdi_tests::scoring` for the pooled per-sample rate and the ROC).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use fdi_tests::metrics::{DelayStats, clopper_pearson};
+use fdi_tests::scoring::{rate_over_runs_checked, roc_points};
+
+use super::rows::RunRow;
+use super::{Study, StudyMeta};
+use crate::error::AppError;
+use crate::report::{Num, Region};
+use crate::sim::RunKind;
+
+/// Version of the `summary.json` layout of a study.
+pub const STUDY_SCHEMA_VERSION: u32 = 2;
+
+/// What the rates and intervals mean (written into every summary).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Conventions {
+    /// Per-sample false-alarm rate.
+    pub false_alarm_rate: String,
+    /// Per-run false-alarm probability.
+    pub p_false_alarm_per_run: String,
+    /// Detection rate.
+    pub detection_rate: String,
+    /// Delays.
+    pub delays: String,
+    /// Estimates.
+    pub estimates: String,
+}
+
+impl Default for Conventions {
+    fn default() -> Self {
+        Conventions {
+            false_alarm_rate: "per sample, null runs, monitoring period; interval: runs as batches"
+                .into(),
+            p_false_alarm_per_run:
+                "null runs with >= 1 alarm in the monitoring period; Clopper-Pearson 95 %".into(),
+            detection_rate:
+                "fault runs with an alarm within the horizon after the fault; Clopper-Pearson 95 %"
+                    .into(),
+            delays:
+                "seconds from the fault sample to the first alarm, detected runs; type-7 quantiles"
+                    .into(),
+            estimates: "fault runs; before = window ending at the fault, after = last window"
+                .into(),
+        }
+    }
+}
+
+/// Statistics of one test under one threshold at one point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThresholdStats {
+    /// Fault runs with an alarm within the horizon / fault runs.
+    pub detection_rate: Option<f64>,
+    /// Its Clopper–Pearson interval.
+    pub detection_rate_ci95: Option<[f64; 2]>,
+    /// Detected fault runs.
+    pub detected_runs: u64,
+    /// Fault runs.
+    pub fault_runs: u64,
+    /// Per-sample false-alarm rate over the null runs.
+    pub false_alarm_rate: Num,
+    /// Its interval (runs as batches).
+    pub false_alarm_rate_ci95: Option<[f64; 2]>,
+    /// Null runs with ≥ 1 false alarm / null runs.
+    pub p_false_alarm_per_run: Option<f64>,
+    /// Its Clopper–Pearson interval.
+    pub p_false_alarm_per_run_ci95: Option<[f64; 2]>,
+    /// Null runs.
+    pub null_runs: u64,
+    /// Mean delay of the detected runs, s.
+    pub delay_mean_s: Option<f64>,
+    /// Median delay, s.
+    pub delay_median_s: Option<f64>,
+    /// 90 % quantile of the delay, s.
+    pub delay_p90_s: Option<f64>,
+}
+
+/// One test at one point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TestStudy {
+    /// Nominal threshold.
+    pub nominal: ThresholdStats,
+    /// Calibrated threshold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibrated: Option<ThresholdStats>,
+    /// ROC points (per-run false-alarm probability, detection rate) from the per-run scores.
+    pub roc: Vec<[f64; 2]>,
+}
+
+/// Mean and standard deviation of an estimate over the fault runs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    /// Mean.
+    pub mean: Option<f64>,
+    /// Sample standard deviation.
+    pub std: Option<f64>,
+    /// Finite values.
+    pub n: u64,
+}
+
+/// Estimates over the fault runs of a point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Estimates {
+    /// Before the fault (model and physical parameters).
+    pub before: BTreeMap<String, MeanStd>,
+    /// At the end.
+    pub after: BTreeMap<String, MeanStd>,
+    /// Physical after/before.
+    pub physical_ratio: BTreeMap<String, MeanStd>,
+}
+
+/// One sweep point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PointSummary {
+    /// Values of the swept keys.
+    pub values: Vec<f64>,
+    /// Per test.
+    pub tests: BTreeMap<String, TestStudy>,
+    /// Estimates.
+    pub estimates: Estimates,
+    /// The calibrated region of each test at this point.
+    pub thresholds: BTreeMap<String, Option<Region>>,
+}
+
+/// `summary.json` of a study.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StudySummary {
+    /// Layout version ([`STUDY_SCHEMA_VERSION`]).
+    pub schema_version: u32,
+    /// fdi's version.
+    pub fdi_version: String,
+    /// The scenario document.
+    pub scenario: serde_json::Value,
+    /// Runs per kind and point.
+    pub runs: u64,
+    /// Master seed.
+    pub seed: u64,
+    /// What the numbers mean.
+    pub conventions: Conventions,
+    /// Swept keys (empty without a sweep).
+    pub sweep_keys: Vec<String>,
+    /// One entry per point (one without a sweep).
+    pub points: Vec<PointSummary>,
+}
+
+fn ci(k: u64, n: u64, confidence: f64) -> Result<Option<[f64; 2]>, AppError> {
+    if n == 0 {
+        return Ok(None);
+    }
+    let i = clopper_pearson(k, n, confidence)?;
+    Ok(Some([i.low, i.high]))
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// Statistics of test `t` (layout index) of `rows` under the nominal or calibrated threshold, with
+/// intervals at `confidence` (the `*_ci95` fields then hold intervals at that level).
+pub fn threshold_stats(
+    rows: &[&RunRow],
+    t: usize,
+    calibrated: bool,
+    confidence: f64,
+) -> Result<ThresholdStats, AppError> {
+    let fault: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Fault).collect();
+    let nulls: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Null).collect();
+    let mut delays = DelayStats::default();
+    let mut detected = 0u64;
+    for r in &fault {
+        let (d, _) = r.tests[t].under(calibrated);
+        if d.is_finite() {
+            detected += 1;
+            delays.push(d);
+        }
+    }
+    let per_run: Vec<(f64, f64)> = nulls
+        .iter()
+        .filter_map(|r| {
+            let (_, fa) = r.tests[t].under(calibrated);
+            fa.map(|fa| (fa as f64, r.tests[t].samples as f64))
+        })
+        .collect();
+    let any_fa = per_run.iter().filter(|(e, _)| *e > 0.0).count() as u64;
+    let pooled = rate_over_runs_checked(&per_run, confidence)?;
+    let n_null = per_run.len() as u64;
+    Ok(ThresholdStats {
+        detection_rate: (!fault.is_empty()).then(|| detected as f64 / fault.len() as f64),
+        detection_rate_ci95: ci(detected, fault.len() as u64, confidence)?,
+        detected_runs: detected,
+        fault_runs: fault.len() as u64,
+        false_alarm_rate: Num(pooled.map(|p| p.rate).unwrap_or(f64::NAN)),
+        false_alarm_rate_ci95: pooled.and_then(|p| p.interval).map(|i| [i.low, i.high]),
+        p_false_alarm_per_run: (n_null > 0).then(|| any_fa as f64 / n_null as f64),
+        p_false_alarm_per_run_ci95: ci(any_fa, n_null, confidence)?,
+        null_runs: n_null,
+        delay_mean_s: delays.mean().and_then(finite),
+        delay_median_s: delays.quantile(0.5)?.and_then(finite),
+        delay_p90_s: delays.quantile(0.9)?.and_then(finite),
+    })
+}
+
+fn mean_std(v: impl Iterator<Item = f64>) -> MeanStd {
+    let v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return MeanStd {
+            mean: None,
+            std: None,
+            n: 0,
+        };
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = (v.len() > 1)
+        .then(|| (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0)).sqrt());
+    MeanStd {
+        mean: finite(mean),
+        std: std.and_then(finite),
+        n: v.len() as u64,
+    }
+}
+
+/// The ROC of test `t` from the per-run largest scores of `rows`.
+pub fn roc(rows: &[&RunRow], t: usize) -> Vec<(f64, f64)> {
+    let score = |k: RunKind| -> Vec<f64> {
+        rows.iter()
+            .filter(|r| r.kind == k)
+            .map(|r| r.tests[t].max_score)
+            .collect()
+    };
+    roc_points(&score(RunKind::Fault), &score(RunKind::Null))
+}
+
+fn point_summary(study: &Study, p: usize) -> Result<PointSummary, AppError> {
+    let rows: Vec<&RunRow> = study.rows.iter().filter(|r| r.point == p).collect();
+    let l = &study.layout;
+    let has_cal = study
+        .meta
+        .thresholds
+        .get(p)
+        .is_some_and(|t| t.values().any(|v| v.is_some()));
+    let mut tests = BTreeMap::new();
+    for (t, name) in l.tests.iter().enumerate() {
+        tests.insert(
+            name.clone(),
+            TestStudy {
+                nominal: threshold_stats(&rows, t, false, 0.95)?,
+                calibrated: if has_cal {
+                    Some(threshold_stats(&rows, t, true, 0.95)?)
+                } else {
+                    None
+                },
+                roc: roc(&rows, t).into_iter().map(|(a, b)| [a, b]).collect(),
+            },
+        );
+    }
+    let fault: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Fault).collect();
+    let mut before = BTreeMap::new();
+    let mut after = BTreeMap::new();
+    let mut ratio = BTreeMap::new();
+    for (i, name) in l.model.iter().enumerate() {
+        before.insert(
+            name.clone(),
+            mean_std(fault.iter().map(|r| r.model_before[i])),
+        );
+        after.insert(
+            name.clone(),
+            mean_std(fault.iter().map(|r| r.model_after[i])),
+        );
+    }
+    for (i, name) in l.physical.iter().enumerate() {
+        before.insert(
+            name.clone(),
+            mean_std(fault.iter().map(|r| r.physical_before[i])),
+        );
+        after.insert(
+            name.clone(),
+            mean_std(fault.iter().map(|r| r.physical_after[i])),
+        );
+        ratio.insert(
+            name.clone(),
+            mean_std(
+                fault
+                    .iter()
+                    .map(|r| r.physical_after[i] / r.physical_before[i]),
+            ),
+        );
+    }
+    Ok(PointSummary {
+        values: study.meta.point_values[p].clone(),
+        tests,
+        estimates: Estimates {
+            before,
+            after,
+            physical_ratio: ratio,
+        },
+        thresholds: study.meta.thresholds.get(p).cloned().unwrap_or_default(),
+    })
+}
+
+/// The study's summary.
+pub fn summary(study: &Study) -> Result<StudySummary, AppError> {
+    let m: &StudyMeta = &study.meta;
+    Ok(StudySummary {
+        schema_version: STUDY_SCHEMA_VERSION,
+        fdi_version: m.fdi_version.clone(),
+        scenario: m.scenario.clone(),
+        runs: m.runs,
+        seed: m.seed,
+        conventions: Conventions::default(),
+        sweep_keys: study.layout.keys.clone(),
+        points: (0..m.point_values.len())
+            .map(|p| point_summary(study, p))
+            .collect::<Result<_, _>>()?,
+    })
+}

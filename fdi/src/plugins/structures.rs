@@ -1,0 +1,248 @@
+//! The built-in model structures (SPEC 3): `paper2`, `full3`, `second_order`. Each may carry the
+//! offset regressor; the choice is a type (the parameter count stays a compile-time constant), made
+//! here once per experiment.
+
+use serde::{Deserialize, Serialize};
+
+use fdi_delta::structure::{
+    Full3, Full3Config, NoOffset, P0Scaling, SecondOrder, SecondOrderConfig, WithOffset,
+};
+use fdi_traits::{Form, Real};
+
+use crate::error::AppError;
+use crate::registry::{ConfigIssue, Signals, StructureContext, StructurePlugin, StructureVisitor};
+
+/// The keys every built-in structure has: the SVF pole, the offset regressor and the P(0) scaling.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SvfTable {
+    /// SVF pole η, 1/s (E = (δ + η)ⁿ); needs 0 < η·dt < 2.
+    pub eta: f64,
+    /// Add the offset regressor (the constant 1 through the input's filter chain).
+    pub offset: bool,
+    /// P(0) = p0·diag(1/sᵢ²) (SPEC 3.5).
+    pub p0: f64,
+    /// Typical output magnitude y_s for the P(0) scaling (output units).
+    pub y_scale: f64,
+    /// Typical input magnitude u_s for the P(0) scaling (input units).
+    pub u_scale: f64,
+}
+
+impl Default for SvfTable {
+    fn default() -> Self {
+        SvfTable {
+            eta: 300.0,
+            offset: false,
+            p0: 1e6,
+            y_scale: 1e-5,
+            u_scale: 1.0,
+        }
+    }
+}
+
+impl SvfTable {
+    fn validate(&self, dt: f64) -> Result<(), ConfigIssue> {
+        ConfigIssue::positive("eta", self.eta)?;
+        let eta_dt = self.eta * dt;
+        if !(eta_dt > 0.0 && eta_dt < 2.0) {
+            return Err(ConfigIssue::new(
+                "eta",
+                format!(
+                    "η·dt = {eta_dt} must lie in (0, 2) for a stable state-variable filter; with dt = {dt} this needs η < {}",
+                    2.0 / dt
+                ),
+            ));
+        }
+        ConfigIssue::positive("p0", self.p0)?;
+        ConfigIssue::positive("y_scale", self.y_scale)?;
+        ConfigIssue::positive("u_scale", self.u_scale)
+    }
+
+    fn scaling(&self) -> P0Scaling {
+        P0Scaling {
+            p0: self.p0,
+            y_s: self.y_scale,
+            v_s: self.u_scale,
+        }
+    }
+}
+
+/// `[structure.paper2]`: the SVF keys and, optionally, the prefilter time constant.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Paper2Table {
+    /// SVF pole η, 1/s (E = (δ + η)²); needs 0 < η·dt < 2.
+    pub eta: f64,
+    /// Add the offset regressor.
+    pub offset: bool,
+    /// P(0) = p0·diag(1/sᵢ²) (SPEC 3.5).
+    pub p0: f64,
+    /// Typical output magnitude y_s for the P(0) scaling (output units).
+    pub y_scale: f64,
+    /// Typical input magnitude u_s for the P(0) scaling (input units).
+    pub u_scale: f64,
+    /// Known time constant Tm of the input prefilter 1/(δ + 1/Tm), s; default: the plant's (`tm`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tm: Option<f64>,
+}
+
+impl Default for Paper2Table {
+    fn default() -> Self {
+        let s = SvfTable::default();
+        Paper2Table {
+            eta: s.eta,
+            offset: s.offset,
+            p0: s.p0,
+            y_scale: s.y_scale,
+            u_scale: s.u_scale,
+            tm: None,
+        }
+    }
+}
+
+impl Paper2Table {
+    fn svf(&self) -> SvfTable {
+        SvfTable {
+            eta: self.eta,
+            offset: self.offset,
+            p0: self.p0,
+            y_scale: self.y_scale,
+            u_scale: self.u_scale,
+        }
+    }
+}
+
+fn units(signals: &Signals, per_time: u32, offset: bool, names: &[&str]) -> Vec<String> {
+    let (y, u) = (&signals.output.unit, &signals.input.unit);
+    let sup = ["", "", "²", "³"][per_time as usize];
+    let mut v: Vec<String> = names.iter().map(|s| s.to_string()).collect();
+    v.push(format!("{y}/({u} s{sup})"));
+    if offset {
+        v.push(format!("{y}/s{sup}"));
+    }
+    v
+}
+
+macro_rules! with_offset {
+    ($offset:expr, $O:ident => $body:expr) => {
+        if $offset {
+            type $O = WithOffset;
+            $body
+        } else {
+            type $O = NoOffset;
+            $body
+        }
+    };
+}
+
+/// `paper2`: (δ² + a1δ + a0)y = b0·u/(δ + 1/Tm), Tm known (SPEC 3.2).
+pub struct Paper2Structure;
+
+impl StructurePlugin for Paper2Structure {
+    const NAME: &'static str = "paper2";
+    const ABOUT: &'static str = "second order with the known input prefilter 1/(δ + 1/Tm): θ = [e1−a1, e0−a0, b0] (SPEC 3.2)";
+    type Config = Paper2Table;
+
+    fn validate(c: &Paper2Table, dt: f64) -> Result<(), ConfigIssue> {
+        c.svf().validate(dt)?;
+        if let Some(tm) = c.tm {
+            ConfigIssue::positive("tm", tm)?;
+        }
+        Ok(())
+    }
+
+    fn model_units(c: &Paper2Table, s: &Signals) -> Vec<String> {
+        units(s, 3, c.offset, &["1/s²", "1/s"])
+    }
+
+    fn build<T: Real, F: Form, V: StructureVisitor<T>>(
+        c: &Paper2Table,
+        ctx: &StructureContext,
+        v: V,
+    ) -> Result<V::Output, AppError> {
+        let tm = c.tm.or_else(|| ctx.known("tm")).ok_or_else(|| {
+            AppError::Usage(
+                "structure `paper2` needs the prefilter time constant: set `structure.paper2.tm` (the plant offers none)"
+                    .into(),
+            )
+        })?;
+        let cfg = SecondOrderConfig {
+            eta: c.eta,
+            dt: ctx.dt,
+            tm: Some(tm),
+        };
+        with_offset!(c.offset, O => {
+            let model = SecondOrder::<T, F, O>::new(cfg)?;
+            let p0 = model.p0_diagonal(&c.svf().scaling())?;
+            v.visit(model, p0)
+        })
+    }
+}
+
+/// `second_order`: (δ² + a1δ + a0)y = b0·u (no prefilter).
+pub struct SecondOrderStructure;
+
+impl StructurePlugin for SecondOrderStructure {
+    const NAME: &'static str = "second_order";
+    const ABOUT: &'static str = "second order: (δ² + a1δ + a0)y = b0·u, θ = [e1−a1, e0−a0, b0]";
+    type Config = SvfTable;
+
+    fn validate(c: &SvfTable, dt: f64) -> Result<(), ConfigIssue> {
+        c.validate(dt)
+    }
+
+    fn model_units(c: &SvfTable, s: &Signals) -> Vec<String> {
+        units(s, 2, c.offset, &["1/s²", "1/s"])
+    }
+
+    fn build<T: Real, F: Form, V: StructureVisitor<T>>(
+        c: &SvfTable,
+        ctx: &StructureContext,
+        v: V,
+    ) -> Result<V::Output, AppError> {
+        let cfg = SecondOrderConfig {
+            eta: c.eta,
+            dt: ctx.dt,
+            tm: None,
+        };
+        with_offset!(c.offset, O => {
+            let model = SecondOrder::<T, F, O>::new(cfg)?;
+            let p0 = model.p0_diagonal(&c.scaling())?;
+            v.visit(model, p0)
+        })
+    }
+}
+
+/// `full3`: (δ³ + c2δ² + c1δ + c0)y = d0·u (SPEC 3.3).
+pub struct Full3Structure;
+
+impl StructurePlugin for Full3Structure {
+    const NAME: &'static str = "full3";
+    const ABOUT: &'static str =
+        "third order: (δ³ + c2δ² + c1δ + c0)y = d0·u, θ = [e2−c2, e1−c1, e0−c0, d0] (SPEC 3.3)";
+    type Config = SvfTable;
+
+    fn validate(c: &SvfTable, dt: f64) -> Result<(), ConfigIssue> {
+        c.validate(dt)
+    }
+
+    fn model_units(c: &SvfTable, s: &Signals) -> Vec<String> {
+        units(s, 3, c.offset, &["1/s³", "1/s²", "1/s"])
+    }
+
+    fn build<T: Real, F: Form, V: StructureVisitor<T>>(
+        c: &SvfTable,
+        ctx: &StructureContext,
+        v: V,
+    ) -> Result<V::Output, AppError> {
+        let cfg = Full3Config {
+            eta: c.eta,
+            dt: ctx.dt,
+        };
+        with_offset!(c.offset, O => {
+            let model = Full3::<T, F, O>::new(cfg)?;
+            let p0 = model.p0_diagonal(&c.scaling())?;
+            v.visit(model, p0)
+        })
+    }
+}

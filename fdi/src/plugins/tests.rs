@@ -1,0 +1,592 @@
+//! The built-in residual tests (SPEC 5), each with its own table `[tests.<name>]`.
+
+use serde::{Deserialize, Serialize};
+
+use fdi_tests::{
+    ChiSquare, ChiSquareConfig, Cusum, CusumConfig, CusumVariance, CusumVarianceConfig, Fisher,
+    FisherConfig, FisherForm, Glr, GlrConfig, Mode, PageHinkley, PageHinkleyConfig, ParamReference,
+    ParameterChange, ParameterChangeConfig, Reference, Student, StudentConfig, Threshold,
+};
+use fdi_traits::{FdiError, Real, ResidualTest};
+
+use crate::registry::{ConfigIssue, TestContext, TestPlugin};
+
+/// Which tails alarm.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tails {
+    /// Both tails (α/2 each).
+    #[default]
+    TwoSided,
+    /// The upper tail only.
+    Upper,
+}
+
+impl Tails {
+    fn mode(self) -> Mode {
+        match self {
+            Tails::TwoSided => Mode::TwoSided,
+            Tails::Upper => Mode::Upper,
+        }
+    }
+}
+
+fn check_window(ctx: &TestContext, window: usize) -> Result<(), ConfigIssue> {
+    if window < 2 {
+        return Err(ConfigIssue::new(
+            "window",
+            format!("must be ≥ 2 samples, got {window}"),
+        ));
+    }
+    if let Reference::Window { len, .. } = ctx.reference
+        && len < window
+    {
+        return Err(ConfigIssue::new(
+            "window",
+            format!(
+                "{window} samples is longer than the reference window ({len} samples, tests.reference_start..reference_end)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn check_alpha(alpha: f64) -> Result<(), ConfigIssue> {
+    ConfigIssue::open_interval("alpha", alpha, 0.0, 1.0)
+}
+
+/// `[tests.chi2]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChiSquareTable {
+    /// Window length n, samples.
+    pub window: usize,
+    /// Nominal level α (the paper's ξ).
+    pub alpha: f64,
+    /// `two_sided` (the paper) | `upper`.
+    pub mode: Tails,
+    /// Exact n·F(n, N_ref − 1) quantiles with the estimated σ̂0 (`false`: the paper's χ²(n)).
+    pub exact_reference: bool,
+}
+
+impl Default for ChiSquareTable {
+    fn default() -> Self {
+        let d = ChiSquareConfig::default();
+        ChiSquareTable {
+            window: d.window,
+            alpha: d.alpha,
+            mode: Tails::TwoSided,
+            exact_reference: d.exact_reference,
+        }
+    }
+}
+
+/// χ² window test (eq. 14).
+pub struct ChiSquareTest;
+
+impl TestPlugin for ChiSquareTest {
+    const NAME: &'static str = "chi2";
+    const ABOUT: &'static str =
+        "windowed χ² of r = ε/σ̂0 (eq. 14); exact n·F(n, N_ref − 1) thresholds";
+    type Config = ChiSquareTable;
+    fn validate(c: &ChiSquareTable, ctx: &TestContext) -> Result<(), ConfigIssue> {
+        check_window(ctx, c.window)?;
+        check_alpha(c.alpha)
+    }
+    fn calibration_region(c: &ChiSquareTable) -> Mode {
+        c.mode.mode()
+    }
+    fn restarts_after_alarm(_: &ChiSquareTable) -> bool {
+        false
+    }
+    fn statistic_label(_: &ChiSquareTable) -> String {
+        "χ² statistic β(k)".into()
+    }
+    fn log_scale(_: &ChiSquareTable) -> bool {
+        true
+    }
+    fn build<T: Real>(
+        c: &ChiSquareTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(ChiSquare::<T>::new(ChiSquareConfig {
+            window: c.window,
+            alpha: c.alpha,
+            mode: c.mode.mode(),
+            reference: ctx.reference,
+            threshold,
+            exact_reference: c.exact_reference,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// Fisher's forms, as written in scenario files.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FisherFormName {
+    /// Sample variances (the paper, eq. 15).
+    #[default]
+    Centred,
+    /// Mean squares (sees a mean shift).
+    MeanSquare,
+}
+
+/// `[tests.fisher]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FisherTable {
+    /// Window length n1, samples.
+    pub window: usize,
+    /// Nominal level α.
+    pub alpha: f64,
+    /// `two_sided` (the paper) | `upper`.
+    pub mode: Tails,
+    /// `centred` (the paper) | `mean_square`.
+    pub form: FisherFormName,
+}
+
+impl Default for FisherTable {
+    fn default() -> Self {
+        let d = FisherConfig::default();
+        FisherTable {
+            window: d.window,
+            alpha: d.alpha,
+            mode: Tails::TwoSided,
+            form: FisherFormName::Centred,
+        }
+    }
+}
+
+/// Fisher variance-ratio window test (eq. 15).
+pub struct FisherTest;
+
+impl TestPlugin for FisherTest {
+    const NAME: &'static str = "fisher";
+    const ABOUT: &'static str = "variance ratio s1²/s2² of the window to the reference (eq. 15)";
+    type Config = FisherTable;
+    fn validate(c: &FisherTable, ctx: &TestContext) -> Result<(), ConfigIssue> {
+        check_window(ctx, c.window)?;
+        check_alpha(c.alpha)
+    }
+    fn calibration_region(c: &FisherTable) -> Mode {
+        c.mode.mode()
+    }
+    fn restarts_after_alarm(_: &FisherTable) -> bool {
+        false
+    }
+    fn statistic_label(_: &FisherTable) -> String {
+        "Fisher ratio F(k)".into()
+    }
+    fn log_scale(_: &FisherTable) -> bool {
+        true
+    }
+    fn build<T: Real>(
+        c: &FisherTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(Fisher::<T>::new(FisherConfig {
+            window: c.window,
+            alpha: c.alpha,
+            mode: c.mode.mode(),
+            form: match c.form {
+                FisherFormName::Centred => FisherForm::Centred,
+                FisherFormName::MeanSquare => FisherForm::MeanSquare,
+            },
+            reference: ctx.reference,
+            threshold,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// `[tests.student]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StudentTable {
+    /// Window length n, samples.
+    pub window: usize,
+    /// Nominal level α.
+    pub alpha: f64,
+    /// `two_sided` | `upper` (the t statistic is signed: two-sided alarms on both tails).
+    pub mode: Tails,
+}
+
+impl Default for StudentTable {
+    fn default() -> Self {
+        let d = StudentConfig::default();
+        StudentTable {
+            window: d.window,
+            alpha: d.alpha,
+            mode: Tails::TwoSided,
+        }
+    }
+}
+
+/// Student mean test (eq. 16, corrected).
+pub struct StudentTest;
+
+impl TestPlugin for StudentTest {
+    const NAME: &'static str = "student";
+    const ABOUT: &'static str = "Student t of the window mean against μ̂0 (eq. 16, exact with μ̂0)";
+    type Config = StudentTable;
+    fn validate(c: &StudentTable, ctx: &TestContext) -> Result<(), ConfigIssue> {
+        check_window(ctx, c.window)?;
+        check_alpha(c.alpha)
+    }
+    fn calibration_region(c: &StudentTable) -> Mode {
+        c.mode.mode()
+    }
+    fn restarts_after_alarm(_: &StudentTable) -> bool {
+        false
+    }
+    fn statistic_label(_: &StudentTable) -> String {
+        "Student t(k)".into()
+    }
+    fn build<T: Real>(
+        c: &StudentTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(Student::<T>::new(StudentConfig {
+            window: c.window,
+            alpha: c.alpha,
+            mode: c.mode.mode(),
+            reference: ctx.reference,
+            threshold,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// `[tests.cusum]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CusumTable {
+    /// Drift ν, in units of σ̂0.
+    pub drift: f64,
+    /// Threshold h.
+    pub h: f64,
+    /// `two_sided` (g+ and g−) | `upper` (g+ only).
+    pub mode: Tails,
+    /// Restart the sums after an alarm.
+    pub restart: bool,
+}
+
+impl Default for CusumTable {
+    fn default() -> Self {
+        let d = CusumConfig::default();
+        CusumTable {
+            drift: d.drift,
+            h: d.h,
+            mode: if d.mode == Mode::Upper {
+                Tails::Upper
+            } else {
+                Tails::TwoSided
+            },
+            restart: d.restart,
+        }
+    }
+}
+
+/// Two-sided CUSUM for a mean shift of r.
+pub struct CusumTest;
+
+impl TestPlugin for CusumTest {
+    const NAME: &'static str = "cusum";
+    const ABOUT: &'static str = "Page CUSUM for a mean shift of r: max(g+, g−) > h";
+    type Config = CusumTable;
+    fn validate(c: &CusumTable, _: &TestContext) -> Result<(), ConfigIssue> {
+        ConfigIssue::non_negative("drift", c.drift)?;
+        ConfigIssue::positive("h", c.h)
+    }
+    fn calibration_region(_: &CusumTable) -> Mode {
+        // max(g+, g−) ≥ 0 alarms on large values only, whichever side drifted.
+        Mode::Upper
+    }
+    fn restarts_after_alarm(c: &CusumTable) -> bool {
+        c.restart
+    }
+    fn statistic_label(_: &CusumTable) -> String {
+        "CUSUM max(g+, g−)".into()
+    }
+    fn build<T: Real>(
+        c: &CusumTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(Cusum::<T>::new(CusumConfig {
+            drift: c.drift,
+            h: c.h,
+            mode: c.mode.mode(),
+            reference: ctx.reference,
+            threshold,
+            restart: c.restart,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// `[tests.cusum_var]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CusumVarianceTable {
+    /// Variance ratio κ the test is tuned to (σ² → κσ²).
+    pub ratio: f64,
+    /// Threshold h.
+    pub h: f64,
+    /// Restart after an alarm.
+    pub restart: bool,
+}
+
+impl Default for CusumVarianceTable {
+    fn default() -> Self {
+        let d = CusumVarianceConfig::default();
+        CusumVarianceTable {
+            ratio: d.ratio,
+            h: d.h,
+            restart: d.restart,
+        }
+    }
+}
+
+/// CUSUM for a variance increase.
+pub struct CusumVarianceTest;
+
+impl TestPlugin for CusumVarianceTest {
+    const NAME: &'static str = "cusum_var";
+    const ABOUT: &'static str = "log-likelihood-ratio CUSUM for a variance increase σ² → κσ²";
+    type Config = CusumVarianceTable;
+    fn validate(c: &CusumVarianceTable, _: &TestContext) -> Result<(), ConfigIssue> {
+        if !(c.ratio > 1.0 && c.ratio.is_finite()) {
+            return Err(ConfigIssue::new(
+                "ratio",
+                format!("must be a finite number > 1, got {}", c.ratio),
+            ));
+        }
+        ConfigIssue::positive("h", c.h)
+    }
+    fn calibration_region(_: &CusumVarianceTable) -> Mode {
+        Mode::Upper
+    }
+    fn restarts_after_alarm(c: &CusumVarianceTable) -> bool {
+        c.restart
+    }
+    fn statistic_label(_: &CusumVarianceTable) -> String {
+        "variance CUSUM".into()
+    }
+    fn log_scale(_: &CusumVarianceTable) -> bool {
+        true
+    }
+    fn build<T: Real>(
+        c: &CusumVarianceTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(CusumVariance::<T>::new(CusumVarianceConfig {
+            ratio: c.ratio,
+            h: c.h,
+            reference: ctx.reference,
+            threshold,
+            restart: c.restart,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// `[tests.glr]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GlrTable {
+    /// Onsets searched, samples back.
+    pub window: usize,
+    /// Threshold h.
+    pub h: f64,
+    /// `two_sided` | `upper`.
+    pub mode: Tails,
+    /// Restart after an alarm.
+    pub restart: bool,
+}
+
+impl Default for GlrTable {
+    fn default() -> Self {
+        let d = GlrConfig::default();
+        GlrTable {
+            window: d.window,
+            h: d.h,
+            mode: if d.mode == Mode::Upper {
+                Tails::Upper
+            } else {
+                Tails::TwoSided
+            },
+            restart: d.restart,
+        }
+    }
+}
+
+/// Windowed GLR for a mean change of unknown size.
+pub struct GlrTest;
+
+impl TestPlugin for GlrTest {
+    const NAME: &'static str = "glr";
+    const ABOUT: &'static str = "windowed GLR for a mean change of unknown size and onset";
+    type Config = GlrTable;
+    fn validate(c: &GlrTable, ctx: &TestContext) -> Result<(), ConfigIssue> {
+        check_window(ctx, c.window)?;
+        ConfigIssue::positive("h", c.h)
+    }
+    fn calibration_region(_: &GlrTable) -> Mode {
+        Mode::Upper
+    }
+    fn restarts_after_alarm(c: &GlrTable) -> bool {
+        c.restart
+    }
+    fn statistic_label(_: &GlrTable) -> String {
+        "GLR statistic".into()
+    }
+    fn build<T: Real>(
+        c: &GlrTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(Glr::<T>::new(GlrConfig {
+            window: c.window,
+            h: c.h,
+            mode: c.mode.mode(),
+            reference: ctx.reference,
+            threshold,
+            restart: c.restart,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// `[tests.page_hinkley]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PageHinkleyTable {
+    /// Tolerance δ, in units of σ̂0.
+    pub delta: f64,
+    /// Threshold h.
+    pub h: f64,
+    /// `two_sided` | `upper`.
+    pub mode: Tails,
+    /// Restart after an alarm.
+    pub restart: bool,
+}
+
+impl Default for PageHinkleyTable {
+    fn default() -> Self {
+        let d = PageHinkleyConfig::default();
+        PageHinkleyTable {
+            delta: d.delta,
+            h: d.h,
+            mode: if d.mode == Mode::Upper {
+                Tails::Upper
+            } else {
+                Tails::TwoSided
+            },
+            restart: d.restart,
+        }
+    }
+}
+
+/// Page–Hinkley test.
+pub struct PageHinkleyTest;
+
+impl TestPlugin for PageHinkleyTest {
+    const NAME: &'static str = "page_hinkley";
+    const ABOUT: &'static str = "Page–Hinkley: CUSUM of r about its running mean";
+    type Config = PageHinkleyTable;
+    fn validate(c: &PageHinkleyTable, _: &TestContext) -> Result<(), ConfigIssue> {
+        ConfigIssue::non_negative("delta", c.delta)?;
+        ConfigIssue::positive("h", c.h)
+    }
+    fn calibration_region(_: &PageHinkleyTable) -> Mode {
+        Mode::Upper
+    }
+    fn restarts_after_alarm(c: &PageHinkleyTable) -> bool {
+        c.restart
+    }
+    fn statistic_label(_: &PageHinkleyTable) -> String {
+        "Page–Hinkley statistic".into()
+    }
+    fn build<T: Real>(
+        c: &PageHinkleyTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        Ok(Box::new(PageHinkley::<T>::new(PageHinkleyConfig {
+            delta: c.delta,
+            h: c.h,
+            mode: c.mode.mode(),
+            reference: ctx.reference,
+            threshold,
+            restart: c.restart,
+            ..Default::default()
+        })?))
+    }
+}
+
+/// `[tests.param_change]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ParameterChangeTable {
+    /// Nominal level α (χ²(p) quantile).
+    pub alpha: f64,
+    /// Add the reference covariance to the current one (both estimates uncertain).
+    pub add_reference_covariance: bool,
+}
+
+impl Default for ParameterChangeTable {
+    fn default() -> Self {
+        ParameterChangeTable {
+            alpha: 0.1,
+            add_reference_covariance: ParameterChangeConfig::default().add_reference_covariance,
+        }
+    }
+}
+
+/// Mahalanobis distance of θ̂ from its reference value.
+pub struct ParameterChangeTest;
+
+impl TestPlugin for ParameterChangeTest {
+    const NAME: &'static str = "param_change";
+    const ABOUT: &'static str = "Mahalanobis distance of θ̂ from its reference value, ~χ²(p)";
+    type Config = ParameterChangeTable;
+    fn validate(c: &ParameterChangeTable, _: &TestContext) -> Result<(), ConfigIssue> {
+        check_alpha(c.alpha)
+    }
+    fn calibration_region(_: &ParameterChangeTable) -> Mode {
+        Mode::Upper
+    }
+    fn restarts_after_alarm(_: &ParameterChangeTable) -> bool {
+        false
+    }
+    fn statistic_label(_: &ParameterChangeTable) -> String {
+        "Mahalanobis distance".into()
+    }
+    fn build<T: Real>(
+        c: &ParameterChangeTable,
+        ctx: &TestContext,
+        threshold: Threshold,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        let (start, len) = match ctx.reference {
+            Reference::Window { start, len } => (start, len),
+            Reference::Known { .. } => (0, 0),
+        };
+        Ok(Box::new(ParameterChange::<T>::new(
+            ParameterChangeConfig {
+                n_params: ctx.n_params,
+                alpha: c.alpha,
+                reference: ParamReference::Window { start, len },
+                covariance_scale: ctx.covariance_scale,
+                add_reference_covariance: c.add_reference_covariance,
+                threshold,
+                ..Default::default()
+            },
+        )?))
+    }
+}

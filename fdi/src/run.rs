@@ -1,0 +1,204 @@
+//! One run of an experiment — simulated, or on recorded data — with its outputs: `trajectory.csv`,
+//! `summary.json` and the figures, staged and committed as a unit ([`crate::output::Staged`]).
+//!
+//! This is what `fdi reproduce`, `fdi run` and `fdi estimate` do, as a library call.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use crate::calibration::{bank_with_calibration, calibrate};
+use crate::detector::{Observer, Recorded, Sample, Source, StepView};
+use crate::error::AppError;
+use crate::experiment::Experiment;
+use crate::observe::{DetectionTracker, SeriesRecorder, TrajectoryCsv, WindowMeans};
+use crate::output::Staged;
+use crate::progress::Progress;
+use crate::registry::Signals;
+use crate::report::figures::{FigureLabels, figures};
+use crate::report::{CalibrationReport, PluginsUsed, RunFacts, RunSummary, TestFacts};
+use crate::sim::{RunKind, SimSource};
+
+/// Where a run's signals come from.
+pub enum Signal {
+    /// Simulate the experiment's plant (run 0 of the fault kind).
+    Simulated,
+    /// Recorded data, with the labels of its columns.
+    Recorded {
+        /// The data.
+        data: Recorded,
+        /// Labels and units of its input and output columns.
+        signals: Signals,
+        /// The sample splitting "before" and "after" (a fault marked by the user), if any.
+        split: Option<u64>,
+    },
+}
+
+/// A finished run.
+#[derive(Debug)]
+pub struct RunOutcome {
+    /// Its summary (as written to `summary.json`).
+    pub summary: RunSummary,
+    /// Where the outputs are.
+    pub out: PathBuf,
+}
+
+struct ProgressObserver(indicatif::ProgressBar);
+
+impl Observer for ProgressObserver {
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        if v.k.is_multiple_of(4096) {
+            self.0.set_position(v.k);
+        }
+        Ok(())
+    }
+}
+
+/// Which plug-ins an experiment uses.
+pub fn plugins_used(exp: &Experiment) -> PluginsUsed {
+    PluginsUsed {
+        plant: exp.plant.name().to_string(),
+        structure: exp.model.structure.name.to_string(),
+        estimator: exp.model.estimator.name.to_string(),
+        form: exp.model.form.operator().name().to_string(),
+        scalar: match exp.model.scalar {
+            crate::engine::ScalarName::F64 => "f64".into(),
+            crate::engine::ScalarName::F32 => "f32".into(),
+        },
+    }
+}
+
+/// The scenario document as JSON (embedded in outputs).
+pub fn scenario_json(exp: &Experiment) -> serde_json::Value {
+    serde_json::to_value(&exp.scenario.doc).unwrap_or(serde_json::Value::Null)
+}
+
+/// Runs the experiment once and writes its outputs into `out` (atomically).
+pub fn run_experiment(
+    exp: &Experiment,
+    signal: Signal,
+    out: &Path,
+    progress: Progress,
+) -> Result<RunOutcome, AppError> {
+    let simulated = matches!(signal, Signal::Simulated);
+    let cal = if simulated {
+        calibrate(exp, &progress)?
+    } else {
+        None
+    };
+    let n = exp.tests.len();
+    let (bank, twins) = bank_with_calibration(exp, cal.as_deref());
+    let mut det = exp.factory.make(&bank)?;
+    let names: Vec<String> = det.test_names()[..n].to_vec();
+    let info = exp.info().clone();
+    let n_theta = exp.n_params();
+    let (mut src, steps, split, signals): (Box<dyn Source>, u64, Option<u64>, Signals) =
+        match signal {
+            Signal::Simulated => (
+                Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
+                exp.steps,
+                exp.fault_sample,
+                exp.signals.clone(),
+            ),
+            Signal::Recorded {
+                data,
+                signals,
+                split,
+            } => {
+                let n = data.u.len() as u64;
+                (Box::new(data), n, split, signals)
+            }
+        };
+    let dt = src.dt();
+    let win = exp.estimate_window;
+    let split = split.filter(|&s| s < steps);
+    let before_end = split.unwrap_or_else(|| exp.monitor_start.min(steps));
+    let before = (before_end.saturating_sub(win), before_end);
+    let after = (steps.saturating_sub(win), steps);
+    let staged = Staged::new(out)?;
+    let traj_path = staged.path("trajectory.csv");
+    let file = File::create(&traj_path).map_err(|e| AppError::io(&traj_path, e))?;
+    let mut traj = TrajectoryCsv::new(
+        BufWriter::with_capacity(1 << 20, file),
+        &traj_path.display().to_string(),
+        dt,
+        n_theta,
+        info.model_names,
+        &names,
+        twins.clone(),
+    )?;
+    let mut means = WindowMeans::new(before, after, n_theta, info.model_names.len());
+    let mut tracker = DetectionTracker::new(exp.monitor_start, split, exp.horizon, twins.clone());
+    let mut series = SeriesRecorder::new(steps, dt, 6000, info.model_names.len(), n);
+    let mut prog = ProgressObserver(progress.bar(steps, "run"));
+    det.run(
+        src.as_mut(),
+        steps,
+        &mut [&mut traj, &mut means, &mut tracker, &mut series, &mut prog],
+    )?;
+    prog.0.finish_and_clear();
+    traj.finish()?;
+
+    let physical = |w: usize| -> Result<Vec<f64>, String> {
+        let th = means
+            .theta_mean(w)
+            .ok_or_else(|| "no valid sample in the window".to_string())?;
+        det.physical_of(&th).map_err(|e| e.to_string())
+    };
+    let outcomes = tracker.finish();
+    let tests: Vec<TestFacts> = (0..n)
+        .map(|i| TestFacts {
+            name: names[i].clone(),
+            nominal: series.bounds[i],
+            calibrated: cal.as_ref().map(|b| b[i]),
+            outcome: outcomes[i].nominal,
+            outcome_calibrated: outcomes[i].calibrated,
+        })
+        .collect();
+    let facts = RunFacts {
+        model_names: info.model_names.iter().map(|s| s.to_string()).collect(),
+        model_units: exp.model_units.clone(),
+        physical_names: info.physical_names,
+        model_means: (means.model_mean(0), means.model_mean(1)),
+        model_true: if simulated {
+            exp.true_model.clone()
+        } else {
+            None
+        },
+        physical: (physical(0), physical(1)),
+        tests,
+        fault_sample: split,
+        samples: steps,
+        dt,
+    };
+    let summary = RunSummary::new(
+        &facts,
+        exp.band,
+        plugins_used(exp),
+        cal.as_ref()
+            .and(exp.calibration)
+            .map(|c| CalibrationReport {
+                target: c.target.name().into(),
+                rate: c.rate,
+                runs: c.runs,
+            }),
+        det.counters(),
+        det.missing(),
+        scenario_json(exp),
+    );
+    let doc = serde_json::to_string_pretty(&summary)
+        .map_err(|e| AppError::Internal(format!("summary.json: {e}")))?;
+    staged.write("summary.json", doc.as_bytes())?;
+    let labels = FigureLabels {
+        model_units: exp.model_units.clone(),
+        tests: exp
+            .tests
+            .iter()
+            .map(|t| (t.statistic_label(), t.log_scale()))
+            .collect(),
+        signals,
+    };
+    figures(&staged.path(""), &series, &facts, &labels)?;
+    let out = staged.commit()?;
+    Ok(RunOutcome { summary, out })
+}
