@@ -29,8 +29,10 @@ pub struct DcMotorTable {
     pub b: f64,
     /// Torque / back-EMF constant, N m/A = V s.
     pub K: f64,
-    /// Which root of the physical map's quadratic is the electrical one.
-    pub root: DcMotorRoot,
+    /// Which root of the physical map's quadratic is the electrical pole R/L; default: the one the
+    /// nominal constants give (R/L against b/J), so the map recovers R, L, b and not their swap.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub root: Option<DcMotorRoot>,
 }
 
 impl Default for DcMotorTable {
@@ -41,12 +43,21 @@ impl Default for DcMotorTable {
             J: 0.01,
             b: 0.1,
             K: 0.01,
-            root: DcMotorRoot::default(),
+            root: None,
         }
     }
 }
 
 impl DcMotorTable {
+    /// The root the map takes: as configured, or the nominal plant's.
+    pub fn root(&self) -> DcMotorRoot {
+        self.root.unwrap_or(if self.R / self.L > self.b / self.J {
+            DcMotorRoot::ElectricalFaster
+        } else {
+            DcMotorRoot::MechanicalFaster
+        })
+    }
+
     fn params(&self) -> DcMotorParams {
         DcMotorParams {
             r: self.R,
@@ -90,7 +101,7 @@ impl PlantPlugin for DcMotorPlant {
             "second_order" => Ok(Identification {
                 known: vec![],
                 map: Some(Arc::new(
-                    DcMotorMap::new(c.K, c.J, c.root).map_err(|e| e.to_string())?,
+                    DcMotorMap::new(c.K, c.J, c.root()).map_err(|e| e.to_string())?,
                 )),
             }),
             other => Err(format!(
