@@ -41,7 +41,8 @@
 //! α/2, 1 − α/2, 1 − α for α from 1e-12 to 0.2, degrees of freedom 1 … 1e6 (F: d1 ∈ {1, 2, 5, 19, 99,
 //! 1000, …}, d2 ∈ {1, 2, 3, 5, …, 1e6}), plus tails 1e-30 … 1e-200 — is within 1e-12 relative of the
 //! mpmath value at 60 digits (`tests/quantile_tails.rs`, reference data from
-//! `tools/reference/quantiles_reference.py tails`); measured worst case ~1e-14. The closed forms (t(1)
+//! `tools/reference/quantiles_reference.py tails`); measured worst case 8.2e-14 over its 3 958 rows
+//! (for tails ≪ 1e-12 the log-space evaluation costs ~|ln τ|·ε: 3e-14 at 1e-200). The closed forms (t(1)
 //! Cauchy, t(2), F(1, 1) = t(1)², F(2, ν), χ²(2)) are checked by hand.
 //!
 //! ## p or the tail probability
@@ -255,7 +256,7 @@ fn solve(
     } else {
         0.0
     };
-    if !(step.abs() <= 1e-12) {
+    if step.is_nan() || step.abs() > 1e-12 {
         return Err(FdiError::numerical(
             "quantile",
             format!("{what} at probability {prob:e}: final correction {step:e} too large"),
@@ -269,6 +270,8 @@ fn solve(
 }
 
 /// Wichura's AS 241 (PPND16): the standard normal quantile at p, given q = min(p, 1 − p) exactly.
+// Coefficients as published (grouping as printed).
+#[allow(clippy::inconsistent_digit_grouping, clippy::excessive_precision)]
 fn ppnd16(p: f64, q_small: f64, lower: bool) -> f64 {
     let q = if lower { p - 0.5 } else { 0.5 - q_small };
     if q.abs() <= 0.425 {
@@ -410,7 +413,11 @@ pub fn chi_squared_upper(df: f64, q: f64) -> Result<f64, FdiError> {
 fn ratio_to_beta(r: f64, ln_r: f64) -> (f64, f64, f64, f64) {
     if r.is_finite() {
         let l1p = r.ln_1p();
-        let ln_u = if r > 1.0 { -(1.0 / r).ln_1p() } else { ln_r - l1p };
+        let ln_u = if r > 1.0 {
+            -(1.0 / r).ln_1p()
+        } else {
+            ln_r - l1p
+        };
         (r / (1.0 + r), 1.0 / (1.0 + r), ln_u, -l1p)
     } else {
         // r overflows: 1 − u = e^{−ln r} (u = 1 to working precision)

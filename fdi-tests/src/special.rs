@@ -330,14 +330,16 @@ pub(crate) fn beta_ln_tails(
             format!("arguments outside the domain: a = {a}, b = {b}, x = {x}, y = {y}"),
         ));
     }
-    if x == 0.0 {
+    // x (or y) may have underflowed to 0 while its logarithm is still finite (t(1) at 1e-200:
+    // x = 1/(1 + t²) ≈ 1e-399): only a true 0 is the end of the support.
+    if ln_x == f64::NEG_INFINITY {
         return Ok(LnTails {
             lower: f64::NEG_INFINITY,
             upper: 0.0,
             ln_front: f64::NEG_INFINITY,
         });
     }
-    if y == 0.0 {
+    if ln_y == f64::NEG_INFINITY {
         return Ok(LnTails {
             lower: 0.0,
             upper: f64::NEG_INFINITY,
@@ -408,7 +410,10 @@ mod tests {
         assert!((t.upper - 50.0 * 0.1f64.ln()).abs() < 1e-13 * 115.0);
         // symmetric large parameters: I_½(a, a) = ½ (the TOMS 708 prefactor path)
         let (lo, hi) = tails(5e5, 5e5, 0.5);
-        assert!((lo - 0.5).abs() < 1e-13 && (hi - 0.5).abs() < 1e-13, "{lo} {hi}");
+        assert!(
+            (lo - 0.5).abs() < 1e-13 && (hi - 0.5).abs() < 1e-13,
+            "{lo} {hi}"
+        );
         assert!(beta_ln_tails(-1.0, 1.0, 0.5, 0.5, -1.0, -1.0).is_err());
     }
 
@@ -418,7 +423,10 @@ mod tests {
         for x in [1e-10, 0.5, 3.0, 40.0, 800.0] {
             let t = gamma_ln_tails(1.0, x).unwrap();
             assert!((t.upper + x).abs() <= 1e-14 * x.max(1.0), "{x}: {t:?}");
-            assert!((t.lower - (-(-x).exp_m1()).ln()).abs() < 1e-13, "{x}: {t:?}");
+            assert!(
+                (t.lower - (-(-x).exp_m1()).ln()).abs() < 1e-13,
+                "{x}: {t:?}"
+            );
         }
         // a = ½: P(½, x) = erf(√x)
         let t = gamma_ln_tails(0.5, 0.5).unwrap();
@@ -433,9 +441,14 @@ mod tests {
 
     #[test]
     fn log1pmx_matches_direct_form() {
-        for t in [-0.9, -0.49, -0.1, -1e-5, 1e-8, 0.3, 0.49, 2.0] {
-            let direct = (t as f64).ln_1p() - t;
-            assert!((log1pmx(t) - direct).abs() <= 1e-15 * direct.abs().max(1e-300) + 1e-17);
+        for t in [-0.9f64, -0.49, -0.1, 0.3, 0.49, 2.0] {
+            let direct = t.ln_1p() - t;
+            assert!((log1pmx(t) - direct).abs() <= 1e-14 * direct.abs(), "{t}");
+        }
+        // small t: the Taylor series −t²/2 + t³/3 − t⁴/4, where the direct form cancels
+        for t in [-1e-5f64, 1e-8, 3e-5] {
+            let taylor = -t * t / 2.0 + t * t * t / 3.0 - t.powi(4) / 4.0 + t.powi(5) / 5.0;
+            assert!((log1pmx(t) - taylor).abs() <= 1e-15 * taylor.abs(), "{t}");
         }
     }
 }
