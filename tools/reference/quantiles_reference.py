@@ -22,12 +22,34 @@ Writes, under fdi-tests/tests/data/:
   paper's test): beta/n ~ F(n, m - 1), so the size is F.cdf(lo/n) + F.sf(hi/n) with
   lo, hi = chi2.ppf(alpha/2, n), chi2.ppf(1 - alpha/2, n) (research note A4 quotes 0.102 / 0.063 / 0.053).
 
-Usage: python3 tools/reference/quantiles_reference.py   (from the repository root)
+* quantiles_tails.csv — the heavy-tail grid (SPEC 5: every quantile the configuration accepts, alpha
+  down to 1e-12 and degrees of freedom from 1, accurate to 1e-12 relative). Values from mpmath at 60
+  significant digits, NOT from scipy (scipy's ppf/isf is not accurate to 1e-12 in every such tail; the
+  worst scipy discrepancies are printed and written into the header). Each quantile is solved by
+  Newton's method in (ln x, ln tail) on mpmath's regularised incomplete gamma / beta (`gammainc`,
+  `betainc`), the smaller tail always evaluated directly; where mpmath's hypergeometric series gives
+  up (both shape parameters large) the beta tail is the classical continued fraction evaluated at 60
+  digits, and the gamma tail the tanh-sinh quadrature of the density over pieces that grow
+  geometrically away from its peak. Both fallbacks are cross-checked (quadrature against
+  betainc/gammainc on a random sample, the fraction against quadrature at large parameters); the worst
+  disagreement is written into the header. The probability column is the f64 the Rust code receives,
+  converted to mpmath exactly, so for p = 1 - alpha/2 the reference is the quantile at the rounded p.
+  Columns: dist, tail, prob, df1, df2, value. tail = lower: value = F^-1(prob), the quantile function
+  called with p = prob; tail = upper: value = Q^-1(prob), P(X > value) = prob (the `*_upper`
+  functions). value = out_of_range where the quantile is outside the normal f64 range.
+
+Usage: python3 tools/reference/quantiles_reference.py [tails]   (from the repository root; `tails`
+writes only quantiles_tails.csv, which takes several minutes)
 """
 import os
 import platform
 import sys
+import time
 
+import math
+import random
+
+import mpmath as mp
 import numpy as np
 import scipy
 from scipy import stats
@@ -135,11 +157,318 @@ def naive_sizes():
     return rows
 
 
+
+
+# ---------------------------------------------------------------------------------------------
+# quantiles_tails.csv (mpmath reference)
+
+DPS = 60
+mp.mp.dps = DPS
+
+TAIL_ALPHAS = [1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3, 0.01, 0.05, 0.1, 0.2]
+TAIL_DFS = [1, 2, 3, 5, 10, 30, 99, 100, 1000, 19999, 100000, 1000000]
+F_DF1 = [1, 2, 5, 19, 99, 1000]
+F_DF2 = [1, 2, 3, 5, 10, 30, 99, 1000, 19999, 100000, 1000000]
+F_EXTRA = [(100000, 100000), (100000, 1000000), (1000000, 1000000), (1, 10000000), (2, 1000000000),
+           (19, 1000000000)]
+
+STATS = {"special": 0, "fraction": 0, "quad": 0}
+
+
+def _smaller_side_integral(logf, dlogf, lo, hi, at_hi):
+    """int_lo^hi exp(logf(t)) dt for a monotone integrand largest at `hi` (at_hi) or `lo`, by
+    tanh-sinh quadrature on pieces that grow geometrically away from the peak (scale 1/|dlogf|),
+    truncated where the integrand has fallen below exp(-CUT) of its peak (negligible at DPS digits)."""
+    peak = hi if at_hi else lo
+    lf = logf(peak)
+    g = dlogf(peak)
+    cut = 2.5 * DPS + 20
+    pts = [peak]
+    if g != 0:
+        h = 1 / abs(g)
+        for k in range(0, 400):
+            d = h * mp.mpf(2) ** k
+            t = peak - d if at_hi else peak + d
+            if (at_hi and t <= lo) or ((not at_hi) and t >= hi):
+                pts.append(lo if at_hi else hi)
+                break
+            pts.append(t)
+            if logf(t) - lf < -cut:
+                break
+    else:
+        pts.append(lo if at_hi else hi)
+    pts = sorted(set(pts))
+    val = mp.quad(lambda t: mp.exp(logf(t) - lf), pts)
+    return val, lf
+
+
+def beta_small(a, b, x):
+    """I_x(a, b) at the exact mpf x (intended for the smaller tail)."""
+    try:
+        if min(a, b) >= 500:
+            # betainc's hypergeometric series gives up here after a long time
+            raise ValueError("both parameters large")
+        v = mp.betainc(a, b, 0, x, regularized=True)
+        STATS["special"] += 1
+        return v
+    except Exception:
+        pass
+    STATS["fraction"] += 1
+    return beta_cf_mp(a, b, x)
+
+
+def beta_cf_mp(a, b, x, swapped=False):
+    """I_x(a, b) by the classical continued fraction (Numerical Recipes betacf, modified Lentz) at
+    DPS digits, on its fast side (the other side through I_x(a, b) = 1 - I_{1-x}(b, a))."""
+    if x >= (a + 1) / (a + b + 2) and not swapped:
+        return 1 - beta_cf_mp(b, a, 1 - x, True)
+    tiny = mp.mpf(10) ** (-3 * DPS)
+    tol = mp.mpf(10) ** (-(DPS - 5))
+    qab, qap, qam = a + b, a + 1, a - 1
+    c, d = mp.mpf(1), 1 - qab * x / qap
+    d = 1 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 10 ** 6):
+        m2 = 2 * m
+        for aa in (m * (b - m) * x / ((qam + m2) * (a + m2)),
+                   -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))):
+            d = 1 + aa * d
+            d = 1 / (d if abs(d) > tiny else tiny)
+            c = 1 + aa / c
+            if abs(c) < tiny:
+                c = tiny
+            h *= d * c
+        if abs(d * c - 1) < tol:
+            front = mp.exp(a * mp.log(x) + b * mp.log1p(-x) - mp.log(mp.beta(a, b)))
+            return front * h / a
+    raise RuntimeError("beta continued fraction did not converge")
+
+
+def beta_quad(a, b, x):
+    lnB = mp.log(mp.beta(a, b))
+    logf = lambda t: (a - 1) * mp.log(t) + (b - 1) * mp.log1p(-t)
+    dlogf = lambda t: (a - 1) / t - (b - 1) / (1 - t)
+    at_hi = dlogf(x) > 0
+    if at_hi:
+        val, lf = _smaller_side_integral(logf, dlogf, mp.mpf(0), x, True)
+    else:
+        # integrand decreasing on (0, x]: singular or maximal at 0, plain tanh-sinh
+        val = mp.quad(lambda t: mp.exp(logf(t)), [0, x])
+        lf = 0
+    return val * mp.exp(lf - lnB)
+
+
+def gamma_lower(a, x, force_quad=False):
+    try:
+        if force_quad:
+            raise ValueError("quadrature requested")
+        v = mp.gammainc(a, 0, x, regularized=True)
+        STATS["special"] += 1
+        return v
+    except Exception:
+        STATS["quad"] += 1
+    logf = lambda t: (a - 1) * mp.log(t) - t
+    dlogf = lambda t: (a - 1) / t - 1
+    if dlogf(x) > 0:
+        val, lf = _smaller_side_integral(logf, dlogf, mp.mpf(0), x, True)
+    else:
+        val, lf = mp.quad(lambda t: mp.exp(logf(t)), [0, x]), 0
+    return val * mp.exp(lf - mp.loggamma(a))
+
+
+def gamma_upper(a, x, force_quad=False):
+    try:
+        if force_quad:
+            raise ValueError("quadrature requested")
+        v = mp.gammainc(a, x, mp.inf, regularized=True)
+        STATS["special"] += 1
+        return v
+    except Exception:
+        STATS["quad"] += 1
+    logf = lambda t: (a - 1) * mp.log(t) - t
+    dlogf = lambda t: (a - 1) / t - 1
+    # decreasing beyond the mode: pieces x, x+h, x+2h, ... until negligible
+    val, lf = _smaller_side_integral(logf, dlogf, x, mp.inf, False)
+    return val * mp.exp(lf - mp.loggamma(a))
+
+
+class Dist:
+    """(ln of the tail on `side` at x, d ln(tail)/d ln x) for side 'lower' / 'upper', x > 0."""
+
+    def __init__(self, name, a=0, b=0):
+        self.name, self.d1, self.d2 = name, mp.mpf(a), mp.mpf(b)
+
+    def tail(self, x, side):
+        n = self.name
+        if n == "chi2":
+            k = self.d1 / 2
+            y = x / 2
+            t = gamma_lower(k, y) if side == "lower" else gamma_upper(k, y)
+            xpdf = mp.exp(k * mp.log(y) - y - mp.loggamma(k))
+        elif n == "f":
+            a, b = self.d1 / 2, self.d2 / 2
+            r = self.d1 * x / self.d2
+            u, w = r / (1 + r), 1 / (1 + r)
+            t = beta_small(a, b, u) if side == "lower" else beta_small(b, a, w)
+            xpdf = mp.exp(a * mp.log(u) + b * mp.log(w) - mp.log(mp.beta(a, b)))
+        elif n == "t":  # x > 0, upper tail only (lower by symmetry)
+            nu = self.d1
+            w = nu / (nu + x * x)
+            t = beta_small(nu / 2, mp.mpf(1) / 2, w) / 2
+            # d/d ln t of P(T > t) = -t f(t)
+            xpdf = x * mp.exp(mp.loggamma((nu + 1) / 2) - mp.loggamma(nu / 2)
+                              - mp.log(mp.sqrt(nu * mp.pi)) - (nu + 1) / 2 * mp.log1p(x * x / nu))
+        elif n == "norm":
+            t = mp.erfc(x / mp.sqrt(2)) / 2  # upper tail at x > 0
+            xpdf = x * mp.exp(-x * x / 2) / mp.sqrt(2 * mp.pi)
+        else:
+            raise ValueError(n)
+        sgn = 1 if side == "lower" else -1
+        return mp.log(t), sgn * xpdf / t
+
+
+def solve(dist, side, tau, start):
+    """x > 0 with tail_side(x) = tau, Newton in (ln x, ln tail)."""
+    lt = mp.log(tau)
+    s = mp.log(start)
+    for it in range(1000):
+        ln_t, d = dist.tail(mp.exp(s), side)
+        g = ln_t - lt
+        step = -g / d
+        if step > 20:
+            step = mp.mpf(20)
+        if step < -20:
+            step = mp.mpf(-20)
+        s += step
+        if abs(step) < mp.mpf(10) ** (-(DPS - 15)):
+            ln_t, _ = dist.tail(mp.exp(s), side)
+            assert abs(ln_t - lt) < mp.mpf(10) ** (-(DPS - 20)), (dist.name, side, tau)
+            return mp.exp(s)
+    raise RuntimeError(f"no convergence {dist.name} {side} {tau}")
+
+
+def scipy_val(name, side, prob, d1, d2):
+    args = {"chi2": (d1,), "f": (d1, d2), "t": (d1,), "norm": ()}[name]
+    dist = getattr(stats, name)
+    with np.errstate(all="ignore"):
+        return float(dist.ppf(prob, *args) if side == "lower" else dist.isf(prob, *args))
+
+
+def quantile_ref(name, side, prob, d1, d2):
+    """The exact quantile (as mpf) for the f64 `prob`: side 'lower' -> F^-1(prob),
+    side 'upper' -> Q^-1(prob) (P(X > value) = prob)."""
+    P = mp.mpf(prob)  # exact conversion of the double
+    if side == "lower":
+        lower, tau = (True, P) if P <= 0.5 else (False, 1 - P)
+    else:
+        lower, tau = (False, P) if P <= 0.5 else (True, 1 - P)
+    start = scipy_val(name, side, prob, d1, d2)
+    if name in ("t", "norm"):
+        # symmetric: solve |x| on the upper tail
+        sign = -1 if lower else 1
+        if not (math.isfinite(start) and start != 0):
+            start = 1.0
+        x = solve(Dist(name, d1, d2), "upper", tau, abs(start))
+        return sign * x
+    if not (math.isfinite(start) and start > 0):
+        start = max(float(d1), 1.0)
+    return solve(Dist(name, d1, d2), "lower" if lower else "upper", tau, start)
+
+
+EXTREME_TAILS = [1e-30, 1e-100, 1e-200]
+EXTREME_CASES = [("chi2", 1, 0), ("chi2", 2, 0), ("chi2", 10, 0), ("chi2", 1000, 0), ("f", 1, 1),
+                 ("f", 1, 1000000), ("f", 2, 30), ("f", 19, 999), ("t", 1, 0), ("t", 2, 0),
+                 ("t", 5, 0), ("t", 1000, 0), ("norm", 0, 0)]
+
+
+def tails_cases():
+    cases = [("chi2", df, 0) for df in TAIL_DFS]
+    cases += [("f", d1, d2) for d1 in F_DF1 for d2 in F_DF2] + [("f", a, b) for a, b in F_EXTRA]
+    cases += [("t", df, 0) for df in TAIL_DFS]
+    cases.append(("norm", 0, 0))
+    return cases
+
+
+def tails_probs():
+    out = []
+    for a in TAIL_ALPHAS:
+        out += [("lower", a / 2), ("lower", 1 - a / 2), ("lower", 1 - a), ("upper", a / 2)]
+    return out
+
+
+def check_quadrature():
+    """The quadrature fallback against mpmath's betainc / gammainc where both work."""
+    rng = random.Random(1)
+    worst = mp.mpf(0)
+    for _ in range(40):
+        a = mp.mpf(rng.choice([0.5, 1, 2.5, 10, 50, 500]))
+        b = mp.mpf(rng.choice([0.5, 1, 3, 15, 99.5, 2000]))
+        m = a / (a + b)
+        x = m * mp.mpf(rng.uniform(0.05, 1.0))
+        ref = mp.betainc(a, b, 0, x, regularized=True)
+        worst = max(worst, abs(beta_quad(a, b, x) / ref - 1))
+    for _ in range(20):
+        a = mp.mpf(rng.choice([0.5, 1, 5, 50, 500]))
+        x = a * mp.mpf(rng.uniform(0.05, 3.0))
+        lo = mp.gammainc(a, 0, x, regularized=True)
+        hi = mp.gammainc(a, x, mp.inf, regularized=True)
+        worst = max(worst, abs(gamma_lower(a, x, True) / lo - 1), abs(gamma_upper(a, x, True) / hi - 1))
+    # where betainc gives up (both parameters large) the fraction is used: check it against the
+    # quadrature there
+    for a, b, f in [(50000, 500000, 0.99), (500000, 500000, 0.998), (500, 500000, 0.9), (5e4, 5e4, 0.999), (300, 40000, 0.95)]:
+        a, b = mp.mpf(a), mp.mpf(b)
+        x = a / (a + b) * mp.mpf(f)
+        worst = max(worst, abs(beta_cf_mp(a, b, x) / beta_quad(a, b, x) - 1))
+    return worst
+
+
+def quantiles_tails():
+    t0 = time.time()
+    quad_check = check_quadrature()
+    print(f"fallback cross-checks: worst relative {mp.nstr(quad_check, 3)}", file=sys.stderr)
+    rows = []
+    worst_scipy = {}
+    for name, d1, d2 in tails_cases():
+        for side, prob in tails_probs():
+            v = quantile_ref(name, side, prob, d1, d2)
+            rows.append((name, side, prob, d1, d2, v))
+            s = scipy_val(name, side, prob, d1, d2)
+            e = abs(mp.mpf(s) / v - 1) if math.isfinite(s) else mp.inf
+            if e > worst_scipy.get(name, (mp.mpf(-1),))[0]:
+                worst_scipy[name] = (e, side, prob, d1, d2)
+        print(f"{name}({d1}, {d2}) done, {time.time() - t0:.0f} s", file=sys.stderr)
+    for name, d1, d2 in EXTREME_CASES:
+        for t in EXTREME_TAILS:
+            for side in ("lower", "upper"):
+                rows.append((name, side, t, d1, d2, quantile_ref(name, side, t, d1, d2)))
+    lines = []
+    for name, (e, side, prob, d1, d2) in sorted(worst_scipy.items()):
+        lines.append(f"#   scipy {name}: worst relative error {mp.nstr(e, 3)} at {side} {prob!r} df=({d1}, {d2})\n")
+    with open(os.path.join(OUT, "quantiles_tails.csv"), "w") as f:
+        f.write(f"# generated by tools/reference/quantiles_reference.py tails; python {platform.python_version()}, "
+                f"mpmath {mp.__version__} at {DPS} digits (the reference values), scipy {scipy.__version__} "
+                f"(start values and the comparison below only), numpy {np.__version__}\n")
+        f.write(f"# fallbacks (quadrature vs betainc/gammainc, fraction vs quadrature): worst relative {mp.nstr(quad_check, 3)}\n")
+        f.write("# scipy ppf/isf against these values (not used as reference):\n")
+        f.writelines(lines)
+        f.write("dist,tail,prob,df1,df2,value\n")
+        tiny, huge = mp.mpf(2.2250738585072014e-308), mp.mpf(1.7976931348623157e308)
+        for name, side, prob, d1, d2, v in rows:
+            val = repr(float(v)) if tiny <= abs(v) <= huge else "out_of_range"
+            f.write(f"{name},{side},{prob!r},{d1},{d2},{val}\n")
+    print("".join(lines), file=sys.stderr, end="")
+    return len(rows)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
+    if sys.argv[1:] == ["tails"]:
+        print(f"wrote {quantiles_tails()} tail quantiles", file=sys.stderr)
+        sys.exit(0)
     n = quantiles()
     print(f"wrote {n} quantiles", file=sys.stderr)
     for r in naive_sizes():
         print("naive chi2 size n=%d m=%d alpha=%g: %.5f" % r, file=sys.stderr)
     for r in arls():
         print("h=%g mu=%g integral200=%.4f integral400=%.4f markov=%.4f" % r, file=sys.stderr)
+    print(f"wrote {quantiles_tails()} tail quantiles", file=sys.stderr)
