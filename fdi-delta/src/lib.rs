@@ -63,6 +63,7 @@
 
 extern crate alloc;
 
+mod dd;
 pub mod discretize;
 pub mod poly;
 pub mod sensitivity;

@@ -9,6 +9,8 @@
 //! Ω is computed directly — a truncated Taylor series at `dt/2^s` with ‖A·dt‖/2^s ≤ 1/2, then `s`
 //! doublings that never subtract nearly equal numbers:
 //! with E = Φ − I = A·dt·Ω, `Ω(2h) = Ω(h) + E(h)Ω(h)/2` and `E(2h) = 2E(h) + E(h)²`.
+//! The series and the doublings run in double-double arithmetic ([`omega`]); Φ, Γ, A_δ and B_δ are
+//! formed from the double-double Ω and rounded once.
 //! (Φ − I)/dt is never formed: at small `dt` that subtraction cancels most digits, which is the
 //! defect the delta operator exists to avoid. [`naive_delta_from_phi`] does exactly that, for
 //! comparison in tests and studies.
@@ -30,6 +32,11 @@ use alloc::format;
 use nalgebra::DMatrix;
 
 use fdi_traits::FdiError;
+
+use crate::dd::DdMat;
+
+/// Cap on the Taylor terms of Ω at the scaled step (‖A·h‖ ≤ 1/2 needs about 25 for 2⁻¹⁰⁶).
+const SERIES_CAP: usize = 60;
 
 /// A ZOH discretisation, both forms.
 #[derive(Clone, Debug, PartialEq)]
@@ -79,11 +86,18 @@ impl Zoh {
                 step: 0,
             });
         }
-        let omega = omega(A, dt)?;
-        let a_delta = A * &omega;
-        let b_delta = &omega * B;
-        let phi = DMatrix::identity(n, n) + &a_delta * dt;
-        let gamma = &b_delta * dt;
+        // Ω in double-double, every derived matrix formed from it in double-double and rounded
+        // once: the entries then carry the last f64 bit even where the f64 computation's normwise
+        // errors would swamp the small entries (stiff systems at large ‖A·dt‖).
+        let om = omega_dd(A, dt)?;
+        let Add = DdMat::from_f64(A);
+        let ad = Add.mul(&om);
+        let bd = om.mul(&DdMat::from_f64(B));
+        let omega = om.to_f64();
+        let a_delta = ad.to_f64();
+        let b_delta = bd.to_f64();
+        let phi = DdMat::identity(n).add(&ad.map(|x| x.mul_f64(dt))).to_f64();
+        let gamma = bd.map(|x| x.mul_f64(dt)).to_f64();
         Ok(Zoh {
             dt,
             omega,
@@ -95,20 +109,38 @@ impl Zoh {
     }
 }
 
-/// Ω(dt) = Σ_{k≥0} (A·dt)^k/(k+1)! by scaling and squaring without cancellation (module docs).
+/// Ω(dt) = Σ_{k≥0} (A·dt)^k/(k+1)! by scaling and squaring without cancellation (module docs),
+/// rounded to f64 from a double-double computation ([`Zoh::new`] keeps the double-double Ω for
+/// A_δ and B_δ).
 ///
 /// A is first balanced by an exact diagonal similarity D⁻¹AD with powers of two (Parlett–Reinsch,
 /// [`balance`]); Ω is computed for the balanced matrix and mapped back, Ω = D Ω_b D⁻¹, which is exact.
 /// Balancing makes the normwise rounding errors of the series and the doublings small relative to the
 /// individual entries too, which matters for companion matrices with entries spanning many decades
-/// (the MLV's has 1 … 4·10⁶): their small entries of Ω carry the ZOH sampling zeros.
+/// (the MLV's has 1 … 4·10⁶): their small entries of Ω carry the ZOH sampling zeros. The series and
+/// the doublings run in double-double (≈ 106 bits, [`crate::dd`]): the doublings of a stiff system
+/// (‖A·dt‖ up to 10⁴ and more) accumulate normwise errors that in f64 reach 10⁻¹⁰ of the small
+/// entries which carry the numerator; in double-double they stay below the final rounding.
+///
+/// Errors ([`FdiError::Numerical`]): ‖A·dt‖ too large to scale (more than 1100 halvings), or the
+/// Taylor series not converged in [`SERIES_CAP`] terms (impossible for finite input at ‖A·h‖ ≤ 1/2;
+/// the check guards against non-finite intermediate values).
 pub fn omega(A: &DMatrix<f64>, dt: f64) -> Result<DMatrix<f64>, FdiError> {
+    Ok(omega_dd(A, dt)?.to_f64())
+}
+
+fn omega_dd(A: &DMatrix<f64>, dt: f64) -> Result<DdMat, FdiError> {
     let d = balance(A);
     let Ab = DMatrix::from_fn(A.nrows(), A.ncols(), |i, j| A[(i, j)] * d[j] / d[i]);
-    let ob = omega_unbalanced(&Ab, dt)?;
-    Ok(DMatrix::from_fn(ob.nrows(), ob.ncols(), |i, j| {
-        ob[(i, j)] * d[i] / d[j]
-    }))
+    let mut ob = omega_unbalanced(&Ab, dt)?;
+    let n = ob.rows;
+    for i in 0..n {
+        for j in 0..n {
+            let x = ob.get(i, j).scale_pow2(d[i] / d[j]);
+            ob.set(i, j, x);
+        }
+    }
+    Ok(ob)
 }
 
 /// Diagonal balancing with powers of two (Parlett & Reinsch 1969, as in LAPACK `dgebal` without
@@ -161,9 +193,12 @@ pub fn balance(A: &DMatrix<f64>) -> alloc::vec::Vec<f64> {
     d
 }
 
-fn omega_unbalanced(A: &DMatrix<f64>, dt: f64) -> Result<DMatrix<f64>, FdiError> {
+fn omega_unbalanced(A: &DMatrix<f64>, dt: f64) -> Result<DdMat, FdiError> {
     let n = A.nrows();
     let norm = A.iter().map(|x| x.abs()).fold(0.0, f64::max) * n as f64 * dt; // ≥ ‖A dt‖∞
+    if !norm.is_finite() {
+        return Err(FdiError::numerical("ZOH Ω", "‖A·dt‖ is not finite"));
+    }
     let mut s = 0u32;
     let mut h = dt;
     let mut scaled = norm;
@@ -175,21 +210,36 @@ fn omega_unbalanced(A: &DMatrix<f64>, dt: f64) -> Result<DMatrix<f64>, FdiError>
             return Err(FdiError::numerical("ZOH Ω", "‖A·dt‖ is too large to scale"));
         }
     }
-    let Ah = A * h;
+    // A·h exactly as a double-double (h = dt/2^s; the product is split error-free).
+    let Ah = DdMat::from_f64(A).map(|x| x.mul_f64(h));
     // Taylor series Ω(h) = Σ (Ah)^k/(k+1)!, terms shrink at least by 1/2 per order.
-    let mut om = DMatrix::<f64>::identity(n, n);
-    let mut term = DMatrix::<f64>::identity(n, n);
-    for k in 1..40 {
-        term = &term * &Ah / (k as f64 + 1.0);
-        om += &term;
-        if term.amax() <= f64::EPSILON * 1e-3 * om.amax() {
+    let mut om = DdMat::identity(n);
+    let mut term = DdMat::identity(n);
+    let tol = 1e-2 * f64::EPSILON * f64::EPSILON; // below the double-double unit roundoff
+    let mut converged = n == 0;
+    for k in 1..=SERIES_CAP {
+        term = term.mul(&Ah).map(|x| x.div_f64(k as f64 + 1.0));
+        om = om.add(&term);
+        let t = term.amax();
+        if !t.is_finite() {
+            break;
+        }
+        if t <= tol * om.amax() {
+            converged = true;
             break;
         }
     }
-    let mut E = &Ah * &om;
+    if !converged {
+        return Err(FdiError::numerical(
+            "ZOH Ω",
+            format!("Taylor series of Ω did not converge in {SERIES_CAP} terms at ‖A·h‖ ≤ 1/2"),
+        ));
+    }
+    let mut E = Ah.mul(&om);
     for _ in 0..s {
-        om = &om + &E * &om * 0.5;
-        E = &E * 2.0 + &E * &E;
+        // Ω(2h) = Ω(h) + E(h)Ω(h)/2, E(2h) = 2E(h) + E(h)²
+        om = om.add(&E.mul(&om).map(|x| x.scale_pow2(0.5)));
+        E = E.map(|x| x.scale_pow2(2.0)).add(&E.mul(&E));
     }
     Ok(om)
 }
