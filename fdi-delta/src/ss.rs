@@ -4,11 +4,14 @@
 //!   (A companion with first row −a_{n−1} … −a_0, B = e₁, C = [b_{n−1} − a_{n−1}D, …, b_0 − a_0 D],
 //!   D = b_n).
 //! * [`StateSpace::to_tf`]: the characteristic polynomial by orthogonal Hessenberg reduction and the
-//!   Hessenberg recurrence (no eigenvalues, no Faddeev–LeVerrier), and the numerator from the Markov
-//!   parameters hⱼ = C Aʲ B: with G(x) = D + Σⱼ hⱼ x^{−j−1}, num = G·den truncated, i.e.
-//!   num[k+1] = D·den[k+1] + Σ_{j≤k} den[k−j]·hⱼ. Unlike scipy's `poly(A − BC) − poly(A)` this never
-//!   subtracts two denominators, so tiny numerator coefficients (sampling zeros, z form at small dt)
-//!   keep their relative accuracy.
+//!   Hessenberg recurrence (no eigenvalues, no Faddeev–LeVerrier), and the numerator from the
+//!   controller-Hessenberg form: orthogonal (Q, β) with QᵀB = β·e₁ and H = QᵀAQ upper Hessenberg
+//!   give C adj(xI − A) B = β·Σ_k (CQ)_k·(Π_{j<k} h_{j+1,j})·det(xI − H_{k+1:n,k+1:n}).
+//!   Unlike scipy's `poly(A − BC) − poly(A)` this never subtracts two denominators, so tiny
+//!   numerator coefficients (sampling zeros, z form at small dt) keep their relative accuracy; and
+//!   unlike the Markov-parameter formula num = (D + Σⱼ CAʲB·x^{−j−1})·den (truncated), which this
+//!   crate used before, no powers of A appear: for stiff systems those terms grow like |λ_max|ʲ and
+//!   cancelled by up to 10⁹ in the constant coefficient.
 //! * [`StateSpace::zoh`]: ZOH in both forms via [`Zoh`] (Ω computed directly, SPEC 1).
 //!
 //! ```
@@ -134,25 +137,13 @@ impl StateSpace {
     }
 
     /// The transfer function (same domain), conventions of [`crate::tf`].
+    ///
+    /// Denominator: [`charpoly`] of A. Numerator: D·den + C adj(xI − A) B from the
+    /// controller-Hessenberg form (module docs), never from Markov parameters or a difference of
+    /// two characteristic polynomials.
     pub fn to_tf(&self) -> Result<Tf<f64>, FdiError> {
-        let n = self.order();
         let den = charpoly(&self.a)?;
-        // Markov parameters h_j = C A^j B, j < n.
-        let mut v = self.b.clone();
-        let mut h = Vec::with_capacity(n);
-        for _ in 0..n {
-            h.push((&self.c * &v)[(0, 0)]);
-            v = &self.a * v;
-        }
-        let mut num = vec![0.0; n + 1];
-        num[0] = self.d;
-        for k in 0..n {
-            let mut acc = self.d * den[k + 1];
-            for j in 0..=k {
-                acc += den[k - j] * h[j];
-            }
-            num[k + 1] = acc;
-        }
+        let num = numerator(&self.a, &self.b, &self.c, self.d, &den)?;
         Tf::new(&num, &den, self.domain)
     }
 
@@ -183,6 +174,165 @@ impl StateSpace {
         };
         Ok(ZohPair { z, delta, zoh })
     }
+}
+
+/// D·den(x) + C adj(xI − A) B (descending, length n + 1) via the controller-Hessenberg form.
+///
+/// An orthogonal Householder reflection P₀ maps B to β·e₁; Householder reflections P₁ … P_{n−2}
+/// acting on coordinates 2 … n (so they keep e₁) reduce P₀AP₀ to upper Hessenberg H; C̃ = C·P₀P₁⋯.
+/// For upper Hessenberg H, cofactor expansion gives [adj(xI − H)]_{k,1} = (Π_{j<k} h_{j+1,j})·
+/// det(xI − H_{k+1:n,k+1:n}), so
+/// C adj(xI − A) B = β·Σ_k c̃_k·(Π_{j<k} h_{j+1,j})·p_{k+1:n}(x),
+/// with p_{k+1:n} the characteristic polynomial of the trailing block (Hessenberg recurrence). Each
+/// term is a product of entries of H and C̃ — no powers of A appear. The Markov-parameter formula
+/// num = (G·den) truncated, used before, adds den_{k−j}·CA^jB, whose terms grow like |λ_max|^j and
+/// cancel to the small numerator of a stiff system (1.8·10⁵ for a pole spread of 10⁶: five digits
+/// of the δ constant coefficient); here the coefficient of a companion-like H has essentially one
+/// term.
+fn numerator(
+    A: &DMatrix<f64>,
+    B: &DMatrix<f64>,
+    C: &DMatrix<f64>,
+    d: f64,
+    den: &[f64],
+) -> Result<Vec<f64>, FdiError> {
+    let n = A.nrows();
+    let mut num: Vec<f64> = den.iter().map(|&a| d * a).collect();
+    if n == 0 {
+        return Ok(num);
+    }
+    let mut H = A.clone();
+    let mut c: Vec<f64> = (0..n).map(|j| C[(0, j)]).collect();
+    // P₀: B → β e₁.
+    let b: Vec<f64> = (0..n).map(|i| B[(i, 0)]).collect();
+    let beta = match householder(&b) {
+        Some((v, beta)) => {
+            reflect_both(&mut H, &mut c, &v, 0);
+            beta
+        }
+        None => b[0],
+    };
+    if beta == 0.0 {
+        return Ok(num);
+    }
+    // Hessenberg reduction with reflections on coordinates k+1 … n.
+    for k in 0..n.saturating_sub(2) {
+        let x: Vec<f64> = (k + 1..n).map(|i| H[(i, k)]).collect();
+        if let Some((v, _)) = householder(&x) {
+            reflect_both(&mut H, &mut c, &v, k + 1);
+            for i in k + 2..n {
+                H[(i, k)] = 0.0;
+            }
+        }
+    }
+    let mut prod = beta;
+    for k in 0..n {
+        if k > 0 {
+            prod *= H[(k, k - 1)];
+        }
+        let coef = prod * c[k];
+        if coef != 0.0 {
+            let tail = hessenberg_charpoly(&H, k + 1);
+            let off = (n + 1) - tail.len();
+            for (t, &p) in tail.iter().enumerate() {
+                num[off + t] += coef * p;
+            }
+        }
+        if prod == 0.0 {
+            break;
+        }
+    }
+    if num.iter().any(|x| !x.is_finite()) {
+        return Err(FdiError::NonFinite {
+            what: "transfer-function numerator",
+            step: 0,
+        });
+    }
+    Ok(num)
+}
+
+/// Householder vector v (v[0] adjusted, no normalisation) with (I − 2vvᵀ/vᵀv)·x = β·e₁, or `None`
+/// when x is already a multiple of e₁.
+fn householder(x: &[f64]) -> Option<(Vec<f64>, f64)> {
+    let tail = x[1..].iter().fold(0.0_f64, |m, t| m.max(t.abs()));
+    if tail == 0.0 {
+        return None;
+    }
+    let scale = x.iter().fold(0.0_f64, |m, t| m.max(t.abs()));
+    let norm = scale * libm::sqrt(x.iter().map(|t| (t / scale) * (t / scale)).sum::<f64>());
+    let beta = if x[0] >= 0.0 { -norm } else { norm };
+    let mut v = x.to_vec();
+    v[0] -= beta; // no cancellation: sign(β) = −sign(x₀)
+    Some((v, beta))
+}
+
+/// H ← P H P and c ← c P for P = I − 2vvᵀ/vᵀv acting on coordinates `off` … `off + v.len() − 1`.
+fn reflect_both(H: &mut DMatrix<f64>, c: &mut [f64], v: &[f64], off: usize) {
+    let n = H.nrows();
+    let vv: f64 = v.iter().map(|t| t * t).sum();
+    let tau = 2.0 / vv;
+    // rows: H ← P H
+    for j in 0..n {
+        let s: f64 = v
+            .iter()
+            .enumerate()
+            .map(|(i, vi)| vi * H[(off + i, j)])
+            .sum();
+        let f = tau * s;
+        for (i, vi) in v.iter().enumerate() {
+            H[(off + i, j)] -= f * vi;
+        }
+    }
+    // columns: H ← H P
+    for i in 0..n {
+        let s: f64 = v
+            .iter()
+            .enumerate()
+            .map(|(j, vj)| vj * H[(i, off + j)])
+            .sum();
+        let f = tau * s;
+        for (j, vj) in v.iter().enumerate() {
+            H[(i, off + j)] -= f * vj;
+        }
+    }
+    let s: f64 = v.iter().enumerate().map(|(j, vj)| vj * c[off + j]).sum();
+    let f = tau * s;
+    for (j, vj) in v.iter().enumerate() {
+        c[off + j] -= f * vj;
+    }
+}
+
+/// det(xI − H_{s:n,s:n}) of the trailing block of an upper Hessenberg H (descending, monic, length
+/// n − s + 1), by the recurrence of [`charpoly`].
+fn hessenberg_charpoly(H: &DMatrix<f64>, start: usize) -> Vec<f64> {
+    let n = H.nrows();
+    let m = n - start;
+    let h = |i: usize, j: usize| H[(start + i, start + j)];
+    let mut p: Vec<Vec<f64>> = Vec::with_capacity(m + 1);
+    p.push(vec![1.0]);
+    for k in 1..=m {
+        let kk = k - 1;
+        let prev = &p[k - 1];
+        let mut cur = vec![0.0; k + 1];
+        for (i, &c) in prev.iter().enumerate() {
+            cur[i] += c;
+            cur[i + 1] -= h(kk, kk) * c;
+        }
+        let mut prod = 1.0;
+        for i in (1..k).rev() {
+            prod *= h(i, i - 1);
+            let coef = h(i - 1, kk) * prod;
+            if coef != 0.0 {
+                let q = &p[i - 1];
+                let off = (k + 1) - q.len();
+                for (t, &c) in q.iter().enumerate() {
+                    cur[off + t] -= coef * c;
+                }
+            }
+        }
+        p.push(cur);
+    }
+    p.pop().unwrap_or_else(|| vec![1.0])
 }
 
 /// det(xI − A) in descending powers (monic, length n + 1), by orthogonal reduction to upper
