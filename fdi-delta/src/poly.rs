@@ -183,8 +183,8 @@ impl<T: Real> Poly<T> {
         Poly { c }
     }
 
-    /// The monic polynomial p / leading(p), trimmed. Errors for the zero polynomial or a non-finite
-    /// result.
+    /// The monic polynomial p / leading(p), trimmed; the leading coefficient is exactly 1. Errors
+    /// for the zero polynomial or a non-finite result.
     pub fn monic(&self) -> Result<Self, FdiError> {
         let t = self.trimmed();
         let lead = t.c[0];
@@ -194,7 +194,10 @@ impl<T: Real> Poly<T> {
                 "the zero polynomial has no monic form",
             ));
         }
-        let m = t.scale(T::one() / lead);
+        let mut m = Poly {
+            c: t.c.iter().map(|&x| x / lead).collect(),
+        };
+        m.c[0] = T::one();
         if m.c.iter().any(|x| !x.is_finite()) {
             return Err(FdiError::numerical(
                 "Poly::monic",

@@ -169,10 +169,21 @@ impl<T: Real> Tf<T> {
         let _ = Tf::<f64>::new(&nf, &df, domain)?;
         let den = den.trimmed();
         let n = den.len() - 1;
-        let inv = T::one() / den.coeffs()[0];
+        let lead = den.coeffs()[0];
+        // Divide (not multiply by 1/lead, which can leave den[0] = 1 ± 1 ulp) and set the leading
+        // coefficient to exactly 1.
+        let mut d: Vec<T> = den.coeffs().iter().map(|&x| x / lead).collect();
+        d[0] = T::one();
+        let nn: Vec<T> = num
+            .trimmed()
+            .padded(n + 1)
+            .coeffs()
+            .iter()
+            .map(|&x| x / lead)
+            .collect();
         Ok(Tf {
-            num: num.trimmed().padded(n + 1).scale(inv),
-            den: den.scale(inv),
+            num: Poly::new(nn),
+            den: Poly::new(d),
             domain,
         })
     }
@@ -335,27 +346,39 @@ impl<T: Real> Tf<T> {
 }
 
 /// p(z) (length n + 1) ↦ p(1 + dt·δ)/dtⁿ, descending in δ.
+///
+/// With q(w) = p(1 + w) (Taylor shift) the coefficient of δ^{n−j} is q_j/dt^j: the leading
+/// coefficient is carried over unchanged (a monic p gives an exactly monic result), and no 1/dt is
+/// rounded.
 pub fn z_to_delta_poly<T: Real>(p: &Poly<T>, dt: T, n: usize) -> Poly<T> {
-    let q = p.padded(n + 1).taylor_shift(T::one()).scale_arg(dt);
-    let inv = T::one() / dt;
-    let mut s = T::one();
-    for _ in 0..n {
-        s *= inv;
+    let q = p.padded(n + 1).taylor_shift(T::one()).into_coeffs();
+    let mut c = Vec::with_capacity(q.len());
+    let mut dtj = T::one();
+    for (j, &x) in q.iter().enumerate() {
+        if j > 0 {
+            dtj *= dt;
+        }
+        c.push(x / dtj);
     }
-    q.scale(s)
+    Poly::new(c)
 }
 
 /// p(δ) (length n + 1) ↦ dtⁿ·p((z − 1)/dt), descending in z.
+///
+/// dtⁿ·p((z − 1)/dt) = Σ_j p_j·dt^j·(z − 1)^{n−j}: the coefficients are scaled by dt^j and then
+/// Taylor-shifted by −1. The leading coefficient is carried over unchanged (a monic p gives an
+/// exactly monic result).
 pub fn delta_to_z_poly<T: Real>(p: &Poly<T>, dt: T, n: usize) -> Poly<T> {
-    let inv = T::one() / dt;
-    let mut s = T::one();
-    for _ in 0..n {
-        s *= dt;
+    let q = p.padded(n + 1).into_coeffs();
+    let mut c = Vec::with_capacity(q.len());
+    let mut dtj = T::one();
+    for (j, &x) in q.iter().enumerate() {
+        if j > 0 {
+            dtj *= dt;
+        }
+        c.push(x * dtj);
     }
-    p.padded(n + 1)
-        .scale_arg(inv)
-        .scale(s)
-        .taylor_shift(-T::one())
+    Poly::new(c).taylor_shift(-T::one())
 }
 
 #[cfg(test)]
