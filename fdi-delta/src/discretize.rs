@@ -24,8 +24,8 @@
 //!
 //! Output conventions: descending powers, denominators monic, numerators of the same length as the
 //! denominator (n + 1) with leading zeros where the numerator degree is lower; num[0] is D.
-//! Agreement with 60-digit reference values (tools/reference/zoh_reference.py): see
-//! `tests/scipy_reference.rs`.
+//! Agreement with 120-digit reference values (tools/reference/zoh_reference.py): see
+//! `tests/scipy_reference.rs`; stiff systems with a finite zero: `tests/stiff_reference.rs`.
 //!
 //! ```
 //! use fdi_delta::discretize_zoh;

@@ -5,14 +5,14 @@
 //! relative to the largest coefficient magnitude of that vector (some coefficients are near zero,
 //! e.g. the sampling-zero terms, so a per-coefficient relative error would be meaningless there).
 //!
-//! * `z` and `delta` (60-digit mpmath values rounded to double): required ≤ 1e-12 relative to the
+//! * `z` and `delta` (120-digit mpmath values rounded to double): required ≤ 1e-12 relative to the
 //!   largest coefficient, and ≤ 1e-10 per coefficient for every coefficient above 1e-9 of the largest
 //!   (measured ≤ 1e-15 resp. a few 1e-15: print the table with `--nocapture`).
 //! * `scipy` (scipy.signal.cont2discrete, method "zoh"): scipy's own tf path (`ss2tf` forms the
 //!   numerator as poly(A − BC) + (D − 1)·poly(A)) cancels digits when the numerator is much smaller
-//!   than the denominator; the JSON records its distance from the 60-digit values. We require
+//!   than the denominator; the JSON records its distance from the 120-digit values. We require
 //!   agreement with scipy to 1e-10 or to 2× scipy's own recorded error plus 1e-13, whichever is
-//!   larger — and we require 1e-10 against the 60-digit values regardless.
+//!   larger — and we require 1e-10 against the 120-digit values regardless.
 
 use fdi_delta::discretize_zoh;
 use serde_json::Value;
@@ -80,7 +80,7 @@ fn zoh_matches_reference_values() {
         for (what, got, want) in checks {
             let e = rel_to_max(got, &want);
             let ec = worst_coefficientwise(got, &want);
-            println!("{name:28} {what:10} vs 60-digit: {e:.2e} (coefficient-wise {ec:.2e})");
+            println!("{name:28} {what:10} vs 120-digit: {e:.2e} (coefficient-wise {ec:.2e})");
             assert!(
                 e <= 1e-12,
                 "{name} {what}: relative-to-max error {e:e} > 1e-12\n got  {got:?}\n want {want:?}"

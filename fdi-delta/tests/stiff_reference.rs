@@ -46,7 +46,7 @@ fn rel(got: f64, want: f64) -> f64 {
 #[test]
 fn stiff_delta_coefficients_match_mpmath() {
     let eps = f64::EPSILON;
-    let mut worst = (0.0_f64, String::new());
+    let mut worst = [(0.0_f64, String::new()), (0.0_f64, String::new())];
     let mut failures = Vec::new();
     for s in cases() {
         let name = s["name"].as_str().unwrap();
@@ -65,8 +65,9 @@ fn stiff_delta_coefficients_match_mpmath() {
                 let kappa = cond[k].as_f64().unwrap_or(1.0).max(1.0);
                 let tol = 4.0 * eps * (n + 1) as f64 * kappa;
                 let e = rel(got[k], want[k]);
-                if e > worst.0 {
-                    worst = (e, format!("{name} {part}[{k}]"));
+                let w = &mut worst[usize::from(part == "den")];
+                if e > w.0 {
+                    *w = (e, format!("{name} {part}[{k}]"));
                 }
                 if e > tol {
                     failures.push(format!(
@@ -77,10 +78,12 @@ fn stiff_delta_coefficients_match_mpmath() {
             }
         }
     }
-    println!(
-        "worst δ coefficient relative error {:.2e} at {}",
-        worst.0, worst.1
-    );
+    for (part, w) in ["num", "den"].iter().zip(&worst) {
+        println!(
+            "worst δ {part} coefficient relative error {:.2e} at {}",
+            w.0, w.1
+        );
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
