@@ -158,9 +158,8 @@ impl<T: Real> ParameterChange<T> {
         let bounds = resolve_bounds(&cfg.threshold, || {
             #[cfg(feature = "std")]
             {
-                Ok(Bounds::upper(crate::quantiles::chi_squared(
-                    p as f64,
-                    1.0 - cfg.alpha,
+                Ok(Bounds::upper(crate::quantiles::chi_squared_upper(
+                    p as f64, cfg.alpha,
                 )?))
             }
             #[cfg(not(feature = "std"))]

@@ -28,14 +28,17 @@ use crate::ring::WindowSums;
 
 /// Nominal bounds from a quantile function: two-sided [q(α/2), q(1 − α/2)], upper (−∞, q(1 − α)].
 #[cfg(feature = "std")]
+/// `lower(p)` is the quantile at lower-tail probability p, `upper(q)` the one at upper-tail
+/// probability q (so that 1 − α/2 is never rounded: the upper bound is exact for α down to 1e-12).
 pub(crate) fn nominal_bounds(
     mode: Mode,
     alpha: f64,
-    q: impl Fn(f64) -> Result<f64, FdiError>,
+    lower: impl Fn(f64) -> Result<f64, FdiError>,
+    upper: impl Fn(f64) -> Result<f64, FdiError>,
 ) -> Result<Bounds, FdiError> {
     Ok(match mode {
-        Mode::TwoSided => Bounds::two_sided(q(0.5 * alpha)?, q(1.0 - 0.5 * alpha)?),
-        Mode::Upper => Bounds::upper(q(1.0 - alpha)?),
+        Mode::TwoSided => Bounds::two_sided(lower(0.5 * alpha)?, upper(0.5 * alpha)?),
+        Mode::Upper => Bounds::upper(upper(alpha)?),
     })
 }
 
@@ -130,12 +133,18 @@ impl<T: Real> ChiSquare<T> {
             {
                 let n = cfg.window as f64;
                 match (cfg.reference.n_ref(), cfg.exact_reference) {
-                    (Some(nr), true) => nominal_bounds(cfg.mode, cfg.alpha, |p| {
-                        Ok(n * crate::quantiles::fisher(n, (nr - 1) as f64, p)?)
-                    }),
-                    _ => {
-                        nominal_bounds(cfg.mode, cfg.alpha, |p| crate::quantiles::chi_squared(n, p))
-                    }
+                    (Some(nr), true) => nominal_bounds(
+                        cfg.mode,
+                        cfg.alpha,
+                        |p| Ok(n * crate::quantiles::fisher(n, (nr - 1) as f64, p)?),
+                        |q| Ok(n * crate::quantiles::fisher_upper(n, (nr - 1) as f64, q)?),
+                    ),
+                    _ => nominal_bounds(
+                        cfg.mode,
+                        cfg.alpha,
+                        |p| crate::quantiles::chi_squared(n, p),
+                        |q| crate::quantiles::chi_squared_upper(n, q),
+                    ),
                 }
             }
             #[cfg(not(feature = "std"))]
@@ -281,7 +290,7 @@ impl<T: Real> Fisher<T> {
         let bounds = resolve_bounds(&cfg.threshold, || {
             #[cfg(feature = "std")]
             {
-                use crate::quantiles::{chi_squared, fisher};
+                use crate::quantiles::{chi_squared, chi_squared_upper, fisher, fisher_upper};
                 let n = cfg.window as f64;
                 let d1 = match cfg.form {
                     FisherForm::Centred => n - 1.0,
@@ -293,9 +302,19 @@ impl<T: Real> Fisher<T> {
                             FisherForm::Centred => (nr - 1) as f64,
                             FisherForm::MeanSquare => nr as f64,
                         };
-                        nominal_bounds(cfg.mode, cfg.alpha, |p| fisher(d1, d2, p))
+                        nominal_bounds(
+                            cfg.mode,
+                            cfg.alpha,
+                            |p| fisher(d1, d2, p),
+                            |q| fisher_upper(d1, d2, q),
+                        )
                     }
-                    None => nominal_bounds(cfg.mode, cfg.alpha, |p| Ok(chi_squared(d1, p)? / d1)),
+                    None => nominal_bounds(
+                        cfg.mode,
+                        cfg.alpha,
+                        |p| Ok(chi_squared(d1, p)? / d1),
+                        |q| Ok(chi_squared_upper(d1, q)? / d1),
+                    ),
                 }
             }
             #[cfg(not(feature = "std"))]
@@ -445,9 +464,12 @@ impl<T: Real> Student<T> {
         let bounds = resolve_bounds(&cfg.threshold, || {
             #[cfg(feature = "std")]
             {
-                nominal_bounds(cfg.mode, cfg.alpha, |p| {
-                    crate::quantiles::student(n - 1.0, p)
-                })
+                nominal_bounds(
+                    cfg.mode,
+                    cfg.alpha,
+                    |p| crate::quantiles::student(n - 1.0, p),
+                    |q| crate::quantiles::student_upper(n - 1.0, q),
+                )
             }
             #[cfg(not(feature = "std"))]
             Err(crate::common::nominal_unavailable())

@@ -58,6 +58,16 @@ struct Discretised {
     dt: f64,
     z: Coefficients,
     delta: Coefficients,
+    /// True when a z coefficient is below the rounding error of the z form (the δ form is accurate
+    /// there); `z_unreliable` says which.
+    z_tiny_coefficients_unreliable: bool,
+    z_unreliable: Flags,
+}
+
+#[derive(Serialize)]
+struct Flags {
+    num: Vec<bool>,
+    den: Vec<bool>,
 }
 
 #[derive(Serialize)]
@@ -97,6 +107,11 @@ pub fn discretize(
         delta: Coefficients {
             num: d.delta.num().to_vec(),
             den: d.delta.den().to_vec(),
+        },
+        z_tiny_coefficients_unreliable: d.z_tiny_coefficients_unreliable(),
+        z_unreliable: Flags {
+            num: d.z_num_unreliable(),
+            den: d.z_den_unreliable(),
         },
     };
     let text = serde_json::to_string_pretty(&out)
