@@ -136,11 +136,16 @@ impl TwoTankConfig {
         ] {
             ConfigIssue::positive(k, v)?;
         }
-        for (k, a, big) in [("area1", self.area1, self.A1), ("area2", self.area2, self.A2)] {
+        for (k, a, big) in [
+            ("area1", self.area1, self.A1),
+            ("area2", self.area2, self.A2),
+        ] {
             if a >= big {
                 return Err(ConfigIssue::new(
                     k,
-                    format!("an outlet must be smaller than its tank's cross-section ({big} m²), got {a}"),
+                    format!(
+                        "an outlet must be smaller than its tank's cross-section ({big} m²), got {a}"
+                    ),
                 ));
             }
         }
@@ -288,7 +293,7 @@ impl PhysicalPlant for TwoTank {
 pub struct TwoTankMap {
     A1: f64,
     A2: f64,
-    /// √(g/(2 h_i0)), s⁻¹ … the factor from area to conductance.
+    /// √(g/(2 h_i0)), s⁻¹: outlet area × k_i = conductance c_i.
     k1: f64,
     k2: f64,
 }
@@ -333,7 +338,9 @@ impl PhysicalMap for TwoTankMap {
         if !(a0.is_finite() && b0.is_finite() && a0 > 0.0 && b0 > 0.0) {
             return Err(FdiError::numerical(
                 "two-tank physical map",
-                format!("needs a0 = c1c2/(A1A2) > 0 and b0 = c1/(A1A2) > 0, got a0 = {a0:e}, b0 = {b0:e}"),
+                format!(
+                    "needs a0 = c1c2/(A1A2) > 0 and b0 = c1/(A1A2) > 0, got a0 = {a0:e}, b0 = {b0:e}"
+                ),
             ));
         }
         let c1 = b0 * self.A1 * self.A2;
@@ -349,8 +356,7 @@ pub struct TwoTankPlant;
 
 impl PlantPlugin for TwoTankPlant {
     const NAME: &'static str = "two_tank";
-    const ABOUT: &'static str =
-        "two cascaded tanks, open loop: pump flow in, measured level of tank 2 out (examples/two-tank)";
+    const ABOUT: &'static str = "two cascaded tanks, open loop: pump flow in, measured level of tank 2 out (examples/two-tank)";
     const STRUCTURE: &'static str = "second_order";
     type Config = TwoTankConfig;
 

@@ -101,7 +101,10 @@ fn run_identifies_the_tanks_and_isolates_the_clogged_outlet() {
         s["model"]["units"],
         serde_json::json!(["1/s²", "1/s", "m/(m³/s s²)"])
     );
-    assert_eq!(s["physical"]["names"], serde_json::json!(["area1", "area2"]));
+    assert_eq!(
+        s["physical"]["names"],
+        serde_json::json!(["area1", "area2"])
+    );
     assert_eq!(s["isolated"], serde_json::json!(["area2"]));
     // The estimator converged before the fault: within 2 % of the true model.
     for p in ["a0", "a1", "b0"] {
@@ -132,10 +135,7 @@ fn montecarlo_detection_rises_with_the_clog_and_calibration_is_two_sided() {
     let s = scenario(
         d.path(),
         "mc.toml",
-        &[(
-            "calibration_runs = 100 ",
-            "calibration_runs = 200 ",
-        )],
+        &[("calibration_runs = 100 ", "calibration_runs = 200 ")],
         "\n[sweep]\nkey = \"fault.area2.factor\"\nvalues = [0.95, 0.9, 0.75, 0.6]\n",
     );
     let out = d.path().join("mc");
@@ -181,7 +181,10 @@ fn montecarlo_detection_rises_with_the_clog_and_calibration_is_two_sided() {
     }
     eprintln!("ewma calibrated detection rates {sizes:?}: {rates:?}");
     for w in rates.windows(2) {
-        assert!(w[0] <= w[1], "detection rate falls with the fault size: {rates:?}");
+        assert!(
+            w[0] <= w[1],
+            "detection rate falls with the fault size: {rates:?}"
+        );
     }
     assert!(
         rates[0] < rates[rates.len() - 1],
@@ -200,11 +203,27 @@ fn merged_shards_equal_the_unsharded_study() {
     );
     let sp = s.to_str().unwrap();
     let o = |n: &str| d.path().join(n).to_str().unwrap().to_string();
-    ok(&["montecarlo", sp, "--runs", "6", "--out", &o("all"), "--quiet"]);
+    ok(&[
+        "montecarlo",
+        sp,
+        "--runs",
+        "6",
+        "--out",
+        &o("all"),
+        "--quiet",
+    ]);
     for shard in ["0/2", "1/2"] {
         let dir = o(&format!("s{}", &shard[..1]));
         ok(&[
-            "montecarlo", sp, "--runs", "6", "--shard", shard, "--out", &dir, "--quiet",
+            "montecarlo",
+            sp,
+            "--runs",
+            "6",
+            "--shard",
+            shard,
+            "--out",
+            &dir,
+            "--quiet",
         ]);
     }
     ok(&["merge", &o("s0"), &o("s1"), "--out", &o("m")]);
@@ -217,7 +236,9 @@ fn merged_shards_equal_the_unsharded_study() {
 #[test]
 fn bad_plant_keys_and_unknown_fault_parameters_exit_2() {
     let d = tempfile::tempdir().unwrap();
-    let cases: [(&str, &[(&str, &str)], Vec<&str>); 3] = [
+    // (file, line edits of scenario.toml, what stderr must say)
+    type Case<'a> = (&'a str, &'a [(&'a str, &'a str)], Vec<&'a str>);
+    let cases: [Case<'_>; 3] = [
         (
             "key.toml",
             &[("h20 = 0.3 ", "volume = 1.0\nh20 = 0.3 ")],
