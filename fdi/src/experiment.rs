@@ -177,7 +177,11 @@ impl Experiment {
                     file: origin.clone(),
                     line: sc.line_of(&full).max(sc.line_of(path)),
                     column: 0,
-                    message: format!("in `[{path}]`: {m}"),
+                    message: if key.is_some() {
+                        format!("key `{full}`: {m}")
+                    } else {
+                        format!("in `[{path}]`: {m}")
+                    },
                 }
             }
             TableError::Value(i) => AppError::ConfigValue {

@@ -617,6 +617,42 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
 }
 
 #[test]
+fn merge_keeps_one_sided_calibrated_regions() {
+    // An upper-only region has no lower bound (null in shard.json); the shards must still be one
+    // study, and the merge must equal the unsharded run byte for byte.
+    let d = tempfile::tempdir().unwrap();
+    let s = scenario(
+        d.path(),
+        "s.toml",
+        "[run]\nduration = 1.8\n[tests]\nenabled = [\"cusum\", \"chi2\"]\ncalibration_runs = 2\n[tests.chi2]\nmode = \"upper\"\n",
+    );
+    let sp = s.to_str().unwrap();
+    let o = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for (shard, out) in [("0/1", "all"), ("0/2", "a"), ("1/2", "b")] {
+        ok(&[
+            "montecarlo",
+            sp,
+            "--runs",
+            "4",
+            "--shard",
+            shard,
+            "--out",
+            &o(out),
+            "--quiet",
+        ]);
+    }
+    ok(&["merge", &o("a"), &o("b"), "--out", &o("m")]);
+    for f in ["runs.csv", "summary.json", "shard.json"] {
+        let a = std::fs::read(Path::new(&o("all")).join(f)).unwrap();
+        let m = std::fs::read(Path::new(&o("m")).join(f)).unwrap();
+        assert!(a == m, "{f}: merged differs from unsharded");
+    }
+    let sm = json(&Path::new(&o("all")).join("summary.json"));
+    assert!(sm["points"][0]["thresholds"]["chi2"]["lower"].is_null());
+    assert!(sm["points"][0]["thresholds"]["chi2"]["upper"].is_number());
+}
+
+#[test]
 fn montecarlo_sweep_writes_table_and_plots() {
     let d = tempfile::tempdir().unwrap();
     let s = scenario(

@@ -40,10 +40,17 @@ pub mod nan_as_null {
     }
 }
 
-/// A finite f64 or NaN (written as `null`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// A finite f64 or NaN (written as `null`). Equal when the bits are equal or both are NaN, so a
+/// value read back from JSON equals the one written (a missing bound stays "missing").
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct Num(#[serde(with = "nan_as_null")] pub f64);
+
+impl PartialEq for Num {
+    fn eq(&self, other: &Num) -> bool {
+        self.0.to_bits() == other.0.to_bits() || (self.0.is_nan() && other.0.is_nan())
+    }
+}
 
 /// Named values, by name (sorted).
 pub type Named = BTreeMap<String, Num>;
