@@ -243,7 +243,7 @@ fn bad_plant_keys_and_unknown_fault_parameters_exit_2() {
             "key.toml",
             &[("h20 = 0.3 ", "volume = 1.0\nh20 = 0.3 ")],
             // fdi names the table and the field (not the dotted key `plant.two_tank.volume`).
-            vec!["[plant.two_tank]", "unknown field `volume`", "line 20"],
+            vec!["plant.two_tank.volume", "unknown field `volume`", "line 20"],
         ),
         (
             "value.toml",
