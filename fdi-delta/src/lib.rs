@@ -97,8 +97,3 @@ pub use structure::{
 };
 pub use svf::{Svf, SvfState};
 pub use tf::{Domain, Tf};
-
-/// docs/adding-a-model-structure.md, compiled and run as a doctest so the guide cannot drift.
-#[cfg(doctest)]
-#[doc = include_str!("../../docs/adding-a-model-structure.md")]
-pub struct AddingAModelStructureGuide;

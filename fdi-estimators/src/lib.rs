@@ -91,7 +91,7 @@
 //!   textbook update" describes the first.
 //!
 //! ## Adding an estimator or a covariance modification
-//! See `docs/adding-an-estimator.md` (its code is compiled as doctests of this crate); the minimal
+//! See `docs/adding-an-estimator.md` (its code is compiled as doctests of the `fdi` crate); the minimal
 //! modifier is in the docs of [`CovarianceModifier`]. Every estimator's tests call
 //! `fdi_traits::testing::estimator::check_all`.
 //!
@@ -137,8 +137,3 @@ pub use modifiers::{
 };
 pub use rls::{DeltaRls, Rls, ShiftRls};
 pub use ud::{DeltaUdRls, ShiftUdRls, UdRls};
-
-/// The guide `docs/adding-an-estimator.md`, compiled as doctests.
-#[cfg(doctest)]
-#[doc = include_str!("../../docs/adding-an-estimator.md")]
-pub struct AddingAnEstimatorGuide;

@@ -151,11 +151,6 @@ pub mod scoring;
 mod special;
 pub mod window;
 
-/// docs/adding-a-residual-test.md, compiled and run as a doctest so the guide cannot drift.
-#[cfg(all(doctest, feature = "std"))]
-#[doc = include_str!("../../docs/adding-a-residual-test.md")]
-pub struct AddingAResidualTestGuide;
-
 pub use bank::{TestSpec, build_bank};
 pub use calibrate::{CalibrationTarget, Calibrator, QuantileSketch, SketchConfig};
 pub use common::{Mode, NanPolicy, Reference, ResidualInput, Threshold};

@@ -72,3 +72,27 @@ pub use fdi_estimators as estimators;
 pub use fdi_plants as plants;
 pub use fdi_tests as residual;
 pub use fdi_traits as traits;
+
+// The four guides of docs/, compiled and run as doctests of this crate: each ends with its plug-in
+// registered and run by the application ("Make it selectable in a scenario"), which the library
+// crates cannot do (they do not depend on `fdi`).
+
+/// `docs/adding-a-plant.md`, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/adding-a-plant.md")]
+pub struct AddingAPlantGuide;
+
+/// `docs/adding-a-model-structure.md`, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/adding-a-model-structure.md")]
+pub struct AddingAModelStructureGuide;
+
+/// `docs/adding-an-estimator.md`, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/adding-an-estimator.md")]
+pub struct AddingAnEstimatorGuide;
+
+/// `docs/adding-a-residual-test.md`, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../../docs/adding-a-residual-test.md")]
+pub struct AddingAResidualTestGuide;

@@ -34,7 +34,8 @@
 //! parameters into its physical ones; the structures themselves (fdi-delta) know no plant.
 //!
 //! Feature `serde`: serde derives on every config (unknown keys are errors). Adding a plant:
-//! `docs/adding-a-plant.md` (its code runs as doctests of this crate).
+//! `docs/adding-a-plant.md` (its code runs as doctests of the `fdi` crate, which also registers
+//! the guide's plant as a plug-in).
 //!
 //! ## End to end: the reference scenario's plant, closed loop, PRBS, a fault at 10 ms
 //! ```
@@ -91,8 +92,3 @@ pub use models::{
 };
 pub use open_loop::{OpenLoop, OpenLoopConfig};
 pub use plant::{LinearModel, PhysicalPlant};
-
-/// The guide `docs/adding-a-plant.md`, compiled and run as doctests so its code stays correct.
-#[cfg(doctest)]
-#[doc = include_str!("../../docs/adding-a-plant.md")]
-pub struct AddingAPlantGuide;
