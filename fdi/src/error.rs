@@ -26,7 +26,7 @@ pub enum AppError {
     ConfigValue {
         /// The file.
         file: String,
-        /// Dotted key, e.g. `plant.dt`.
+        /// Dotted key, e.g. `run.dt`.
         key: String,
         /// What was wrong and what is allowed.
         reason: String,

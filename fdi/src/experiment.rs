@@ -186,7 +186,11 @@ impl Experiment {
             }
             TableError::Value(i) => AppError::ConfigValue {
                 file: origin.clone(),
-                key: format!("{path}.{}", i.key),
+                key: if i.absolute {
+                    i.key
+                } else {
+                    format!("{path}.{}", i.key)
+                },
                 reason: i.reason,
             },
         };
@@ -455,6 +459,19 @@ impl Experiment {
     /// The same scenario with one dotted key set (a sweep point), resolved anew.
     pub fn with_key(&self, reg: &Registry, key: &str, value: f64) -> Result<Experiment, AppError> {
         let mut sc = self.scenario.clone();
+        if sc.get(key).is_none()
+            && let Some(toml::Value::Integer(_)) = reg.default_value(key)
+        {
+            // An integer key the file does not set (e.g. `tests.chi2.window`): write it as one.
+            if value.fract() == 0.0 && value.abs() < 9.0e15 {
+                sc.set(key, toml::Value::Integer(value as i64))
+                    .map_err(|reason| AppError::ConfigValue {
+                        file: self.scenario.origin.clone(),
+                        key: "sweep.key".into(),
+                        reason,
+                    })?;
+            }
+        }
         sc.set_number(key, value).map_err(|reason| AppError::ConfigValue {
             file: self.scenario.origin.clone(),
             key: "sweep.key".into(),

@@ -19,7 +19,7 @@
 //! ```
 //! use fdi::experiment::{Experiment, Overrides};
 //! use fdi::progress::Progress;
-//! use fdi::run::{run_experiment, Signal};
+//! use fdi::run::{run_experiment, Input};
 //! use fdi::scenario::Scenario;
 //!
 //! let reg = fdi::plugins::builtin();
@@ -28,7 +28,7 @@
 //! sc.set_number("tests.calibration_runs", 2.0)?;
 //! let exp = Experiment::resolve(&reg, &sc, Overrides::default())?;
 //! let out = std::env::temp_dir().join(format!("fdi-doc-{}", std::process::id()));
-//! let run = run_experiment(&exp, Signal::Simulated, &out, Progress::new(true))?;
+//! let run = run_experiment(&exp, Input::Simulated, &out, Progress::new(true))?;
 //! // a1 = k_i²/(mR): R × 1.9 → a1/1.9, a relative change of 1 − 1/1.9 ≈ 0.47 (paper: 0.47).
 //! let change = run.summary.model.relative_change.as_ref().unwrap()["a1"].0;
 //! assert!((change - 0.47).abs() < 0.05, "Δa1/a1 = {change}");

@@ -21,7 +21,7 @@
 //! experiment (see [`crate::engine`]).
 //!
 //! The built-ins register in [`crate::plugins`], one line each; a downstream crate adds its own with
-//! [`crate::cli::Cli`]'s builder.
+//! [`crate::commands::Cli`]'s builder.
 
 use std::any::Any;
 use std::fmt::Debug;
@@ -54,18 +54,31 @@ impl<C> PluginConfig for C where
 /// what was wrong and what is allowed. The application prefixes the table's path.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ConfigIssue {
-    /// Key relative to the plug-in's table.
+    /// Key relative to the plug-in's table (or the full dotted key when `absolute`).
     pub key: String,
     /// What was wrong, and what is allowed.
     pub reason: String,
+    /// `key` is a full dotted key outside the plug-in's table (e.g. `estimator.form`).
+    pub absolute: bool,
 }
 
 impl ConfigIssue {
-    /// An issue with `key`.
+    /// An issue with `key` of the plug-in's table.
     pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
         ConfigIssue {
             key: key.into(),
             reason: reason.into(),
+            absolute: false,
+        }
+    }
+
+    /// An issue with a key outside the plug-in's table, named in full (e.g. `estimator.form` for
+    /// an estimator that exists in one form only).
+    pub fn elsewhere(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        ConfigIssue {
+            key: key.into(),
+            reason: reason.into(),
+            absolute: true,
         }
     }
 
@@ -966,6 +979,36 @@ impl Registry {
     /// Registered residual-test names.
     pub fn test_names(&self) -> Vec<&'static str> {
         self.tests.iter().map(|p| p.info().name).collect()
+    }
+
+    /// The default value at a dotted key: from the default scenario, or from the plug-in table the
+    /// key is in (`tests.chi2.window` → the `chi2` test's default `window`).
+    pub fn default_value(&self, key: &str) -> Option<toml::Value> {
+        let parts: Vec<&str> = key.split('.').collect();
+        let walk = |mut v: &toml::Value, rest: &[&str]| -> Option<toml::Value> {
+            for p in rest {
+                v = v.as_table()?.get(*p)?;
+            }
+            Some(v.clone())
+        };
+        if let Ok(doc) = toml::from_str::<toml::Value>(crate::scenario::DEFAULT_TOML)
+            && let Some(v) = walk(&doc, &parts)
+        {
+            return Some(v);
+        }
+        let (section, name) = (parts.first()?, parts.get(1)?);
+        let kind = match *section {
+            "plant" => "plant",
+            "structure" => "structure",
+            "estimator" => "estimator",
+            "tests" => "test",
+            _ => return None,
+        };
+        let info = self
+            .infos()
+            .into_iter()
+            .find(|i| i.kind == kind && i.name == *name)?;
+        walk(&toml::Value::Table(info.defaults), &parts[2..])
     }
 
     /// Every registered plug-in, by kind and registration order.

@@ -20,7 +20,7 @@ use crate::report::{CalibrationReport, PluginsUsed, RunFacts, RunSummary, TestFa
 use crate::sim::{RunKind, SimSource};
 
 /// Where a run's signals come from.
-pub enum Signal {
+pub enum Input {
     /// Simulate the experiment's plant (run 0 of the fault kind).
     Simulated,
     /// Recorded data, with the labels of its columns.
@@ -76,11 +76,11 @@ pub fn scenario_json(exp: &Experiment) -> serde_json::Value {
 /// Runs the experiment once and writes its outputs into `out` (atomically).
 pub fn run_experiment(
     exp: &Experiment,
-    signal: Signal,
+    input: Input,
     out: &Path,
     progress: Progress,
 ) -> Result<RunOutcome, AppError> {
-    let simulated = matches!(signal, Signal::Simulated);
+    let simulated = matches!(input, Input::Simulated);
     let cal = if simulated {
         calibrate(exp, &progress)?
     } else {
@@ -92,23 +92,23 @@ pub fn run_experiment(
     let names: Vec<String> = det.test_names()[..n].to_vec();
     let info = exp.info().clone();
     let n_theta = exp.n_params();
-    let (mut src, steps, split, signals): (Box<dyn Source>, u64, Option<u64>, Signals) =
-        match signal {
-            Signal::Simulated => (
-                Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
-                exp.steps,
-                exp.fault_sample,
-                exp.signals.clone(),
-            ),
-            Signal::Recorded {
-                data,
-                signals,
-                split,
-            } => {
-                let n = data.u.len() as u64;
-                (Box::new(data), n, split, signals)
-            }
-        };
+    let (mut src, steps, split, signals): (Box<dyn Source>, u64, Option<u64>, Signals) = match input
+    {
+        Input::Simulated => (
+            Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
+            exp.steps,
+            exp.fault_sample,
+            exp.signals.clone(),
+        ),
+        Input::Recorded {
+            data,
+            signals,
+            split,
+        } => {
+            let n = data.u.len() as u64;
+            (Box::new(data), n, split, signals)
+        }
+    };
     let dt = src.dt();
     let win = exp.estimate_window;
     let split = split.filter(|&s| s < steps);

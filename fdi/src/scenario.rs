@@ -540,7 +540,11 @@ impl Scenario {
 
     fn check_renamed(&self) -> Result<(), AppError> {
         for (old, new) in RENAMED {
-            if self.get(old).is_some() {
+            // `fault.sensor_bias` was a number; now it is an event table of the same name.
+            let now_a_table = old.starts_with("fault.");
+            if let Some(v) = self.get(old)
+                && !(now_a_table && v.is_table())
+            {
                 return Err(AppError::Config {
                     file: self.origin.clone(),
                     line: self.line_of(old),

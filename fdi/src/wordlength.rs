@@ -148,7 +148,7 @@ pub struct WordlengthConfig {
     /// Upper limit of the SVF rate: η = min(eta_max, 1/T), 1/s (> 0).
     pub eta_max: f64,
     /// The base scenario: plant constants, controller, excitation, noise, seed, λ, Γ, α, P(0).
-    /// Its `plant.dt`, `estimator.eta`, form, scalar and fault are replaced per point.
+    /// Its `run.dt`, `structure.paper2.eta`, the PRBS chip period and the fault are replaced per point.
     pub scenario: Scenario,
 }
 

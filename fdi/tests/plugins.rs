@@ -11,7 +11,7 @@ use fdi::experiment::{Experiment, Overrides};
 use fdi::observe::Twin;
 use fdi::progress::Progress;
 use fdi::registry::{ConfigIssue, Registry, TestContext, TestPlugin};
-use fdi::run::{Signal, run_experiment};
+use fdi::run::{Input, run_experiment};
 use fdi::scenario::Scenario;
 use fdi::sim::{RunKind, SimSource};
 use fdi_tests::common::{Next, ResidualFront};
@@ -167,7 +167,7 @@ fn the_plant_brings_its_labels_units_and_physical_map() {
     let dir = tempfile::tempdir().unwrap();
     let run = run_experiment(
         &dc,
-        Signal::Simulated,
+        Input::Simulated,
         &dir.path().join("dc"),
         Progress::new(true),
     )
@@ -352,4 +352,35 @@ fn a_restarting_test_is_calibrated_exactly_with_a_twin() {
     let single: Vec<bool> = alone.iter().map(|d| d[0]).collect();
     assert_eq!(twin, single);
     assert!(twin.iter().any(|a| *a), "the fault must be detected");
+}
+
+#[test]
+fn sensor_events_and_sweeps_of_unset_integer_keys() {
+    let reg = fdi::plugins::builtin();
+    // `fault.sensor_bias` was a number in the first format; as an event table it is accepted.
+    let exp = resolve(
+        &reg,
+        &scenario("[fault]\nonset = 1.2\n[fault.sensor_bias]\nvalue = 1e-5\n"),
+    );
+    assert_eq!(exp.fault_sample, Some(12_000));
+    assert!(matches!(
+        exp.faults.events[0].kind,
+        fdi_traits::FaultKind::SensorBias { value } if value == 1e-5
+    ));
+    let err = Scenario::from_toml("[fault]\nsensor_bias = 1e-5\n", "old.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("[fault.sensor_bias] value"), "{err}");
+    // A sweep point on an integer key the file does not set is written as an integer.
+    let base = resolve(
+        &reg,
+        &Scenario::from_toml(
+            "[run]\nduration = 1.6\n[tests]\ncalibrate = false\nenabled = [\"chi2\"]\n",
+            "s.toml",
+        )
+        .unwrap(),
+    );
+    let p = base.with_key(&reg, "tests.chi2.window", 50.0).unwrap();
+    assert_eq!(p.tests[0].config_json()["window"], 50);
+    assert!(base.with_key(&reg, "tests.chi2.window", 50.5).is_err());
 }

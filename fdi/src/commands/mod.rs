@@ -34,7 +34,7 @@ use crate::registry::{
     EstimatorList, EstimatorPlugin, PlantPlugin, Registry, StructureList, StructurePlugin,
     TestPlugin,
 };
-use crate::run::{Signal, run_experiment};
+use crate::run::{Input, run_experiment};
 use crate::scenario::Scenario;
 
 pub use tools::Method;
@@ -168,7 +168,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     },
                     e => e,
                 })?;
-                let o = run_experiment(&exp, Signal::Simulated, &out, Progress::new(quiet))?;
+                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet))?;
                 tools::finish_run(&o, quiet)
             }
             Command::Run {
@@ -178,7 +178,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
             } => {
                 let sc = Scenario::load(&scenario)?;
                 let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
-                let o = run_experiment(&exp, Signal::Simulated, &out, Progress::new(quiet))?;
+                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet))?;
                 tools::finish_run(&o, quiet)
             }
             Command::Estimate {

@@ -8,7 +8,7 @@ use crate::montecarlo::{self, StudyOptions, StudySummary, parse_shard};
 use crate::progress::Progress;
 use crate::recorded::{self, NanPolicy, TimeBase};
 use crate::registry::{Registry, Signal as Label, Signals};
-use crate::run::{Signal, run_experiment};
+use crate::run::{Input, run_experiment};
 use crate::scenario::Scenario;
 
 use super::tools::{finish_run, print};
@@ -38,16 +38,16 @@ pub struct EstimateArgs {
 
 /// `fdi estimate`: the structure, estimator and tests on recorded data.
 pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
-    let sc = match &a.config {
+    // Recorded data has no fault unless the user marks one (a `[fault]` table in --config); the
+    // simulation default (the paper's fault) does not apply to it.
+    let mut sc = match &a.config {
         Some(p) => Scenario::load(p)?,
-        None => {
-            // Recorded data has no fault unless the user marks one.
-            let mut sc = Scenario::default_scenario();
-            sc.set("fault", toml::Value::Table(toml::Table::new()))
-                .map_err(AppError::Internal)?;
-            sc
-        }
+        None => Scenario::default_scenario(),
     };
+    if a.config.is_none() || sc.get("fault").is_none() {
+        sc.set("fault", toml::Value::Table(toml::Table::new()))
+            .map_err(AppError::Internal)?;
+    }
     let time = match (&a.time, a.dt) {
         (Some(c), _) => TimeBase::Column(c.clone()),
         (None, Some(dt)) => TimeBase::Dt(dt),
@@ -79,11 +79,7 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
             ),
         });
     }
-    let split = if a.config.is_some() {
-        exp.fault_sample
-    } else {
-        None
-    };
+    let split = exp.fault_sample;
     let missing = loaded.missing;
     let signals = Signals {
         input: Label::new(format!("input {}", a.input), "-"),
@@ -91,7 +87,7 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
     };
     let outcome = run_experiment(
         &exp,
-        Signal::Recorded {
+        Input::Recorded {
             data: loaded.data,
             signals,
             split,

@@ -114,7 +114,8 @@ impl PlantPlugin for MlvPlant {
         ] {
             ConfigIssue::non_negative(k, v)?;
         }
-        ConfigIssue::positive("controller.tau", p.tau)
+        // τ = 0 is the unfiltered difference quotient (fdi_plants::PidConfig).
+        ConfigIssue::non_negative("controller.tau", p.tau)
     }
 
     fn fault_parameters(_: &MlvTable) -> &'static [&'static str] {

@@ -17,7 +17,7 @@ pub mod tests;
 
 use crate::registry::Registry;
 
-/// The built-in structures, as a type-level list (extend it with [`crate::cli::Cli::structure`]).
+/// The built-in structures, as a type-level list (extend it with [`crate::commands::Cli::structure`]).
 pub type BuiltinStructures = (
     structures::SecondOrderStructure,
     (
@@ -26,7 +26,7 @@ pub type BuiltinStructures = (
     ),
 );
 
-/// The built-in estimators, as a type-level list (extend it with [`crate::cli::Cli::estimator`]).
+/// The built-in estimators, as a type-level list (extend it with [`crate::commands::Cli::estimator`]).
 pub type BuiltinEstimators = (estimators::UdEstimator, (estimators::RlsEstimator, ()));
 
 /// Every built-in plug-in.
