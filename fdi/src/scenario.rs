@@ -613,22 +613,8 @@ impl Scenario {
     /// Sets the number at a dotted key, creating tables on the way (a sweep point). An integer key
     /// takes whole numbers only; a key that holds a non-number is refused.
     pub fn set_number(&mut self, key: &str, value: f64) -> Result<(), String> {
-        let parts: Vec<&str> = key.split('.').collect();
-        if parts.iter().any(|p| p.is_empty()) {
-            return Err(format!("`{key}` is not a dotted key"));
-        }
-        let (last, path) = parts.split_last().ok_or_else(|| "empty key".to_string())?;
-        let mut t = &mut self.doc;
-        for p in path {
-            let entry = t
-                .entry(p.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            t = match entry {
-                toml::Value::Table(t) => t,
-                _ => return Err(format!("`{p}` in `{key}` is not a table")),
-            };
-        }
-        let integer = match t.get(*last) {
+        let (t, last) = self.table_for(key)?;
+        let integer = match t.get(last) {
             Some(toml::Value::Integer(_)) => true,
             Some(toml::Value::Float(_)) | None => false,
             Some(other) => {
@@ -650,9 +636,12 @@ impl Scenario {
         Ok(())
     }
 
-    /// Sets any value at a dotted key (tables created on the way).
-    pub fn set(&mut self, key: &str, value: toml::Value) -> Result<(), String> {
+    /// The table that holds the last part of a dotted key (created on the way), and that part.
+    fn table_for<'k>(&mut self, key: &'k str) -> Result<(&mut toml::Table, &'k str), String> {
         let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(format!("`{key}` is not a dotted key"));
+        }
         let (last, path) = parts.split_last().ok_or_else(|| "empty key".to_string())?;
         let mut t = &mut self.doc;
         for p in path {
@@ -664,6 +653,12 @@ impl Scenario {
                 _ => return Err(format!("`{p}` in `{key}` is not a table")),
             };
         }
+        Ok((t, last))
+    }
+
+    /// Sets any value at a dotted key (tables created on the way).
+    pub fn set(&mut self, key: &str, value: toml::Value) -> Result<(), String> {
+        let (t, last) = self.table_for(key)?;
         t.insert(last.to_string(), value);
         Ok(())
     }

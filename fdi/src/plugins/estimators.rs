@@ -277,6 +277,30 @@ fn check_common(gamma: f64, alpha: f64, form: OperatorForm) -> Result<(), Config
     Ok(())
 }
 
+/// Cov(θ̂) ≈ c·σ̂²·P: c = 1 for the shift RLS; the delta RLS's P is the shift one divided by
+/// dt·λz/Γ (SPEC 4.2).
+fn covariance_scale_of(lambda: f64, gamma: f64, form: OperatorForm, dt: f64) -> f64 {
+    match form {
+        OperatorForm::Delta => dt * (1.0 - lambda * dt) / gamma,
+        _ => 1.0,
+    }
+}
+
+/// The delta-form configuration both estimators start from: the structure's P(0), α and Γ.
+fn delta_config<T: Real, Np: Dim>(
+    ctx: &EstimatorContext<T, Np>,
+    alpha: f64,
+    gamma: f64,
+) -> RlsConfig<T, Np>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    let mut cfg = RlsConfig::new(T::lit(ctx.dt), ctx.p0.clone());
+    cfg.alpha = T::lit(alpha);
+    cfg.gamma = T::lit(gamma);
+    cfg
+}
+
 impl RlsTable {
     /// The forgetting rate the shift mapping uses: the chain's exponential forgetting, if any.
     fn lambda(&self) -> f64 {
@@ -420,12 +444,7 @@ impl EstimatorPlugin for RlsEstimator {
     }
 
     fn covariance_scale(c: &RlsTable, form: OperatorForm, dt: f64) -> f64 {
-        // Cov(θ̂) ≈ c·σ̂²·P: c = 1 for the shift RLS; the delta RLS's P is the shift one divided by
-        // dt·λz/Γ (SPEC 4.2).
-        match form {
-            OperatorForm::Delta => dt * (1.0 - c.lambda() * dt) / c.gamma,
-            _ => 1.0,
-        }
+        covariance_scale_of(c.lambda(), c.gamma, form, dt)
     }
 
     fn build<T: Real, F: EstimatorForm, Np: Dim, V: EstimatorVisitor<T, Np>>(
@@ -438,9 +457,7 @@ impl EstimatorPlugin for RlsEstimator {
         PMat<T, Np>: Send,
         PVec<T, Np>: Send,
     {
-        let mut cfg = RlsConfig::new(T::lit(ctx.dt), ctx.p0.clone());
-        cfg.alpha = T::lit(c.alpha);
-        cfg.gamma = T::lit(c.gamma);
+        let mut cfg = delta_config(ctx, c.alpha, c.gamma);
         cfg.update = c.update.form();
         cfg.pd_policy = match c.pd_policy {
             PdName::Error => PdPolicy::Error,
@@ -509,10 +526,7 @@ impl EstimatorPlugin for UdEstimator {
     }
 
     fn covariance_scale(c: &UdTable, form: OperatorForm, dt: f64) -> f64 {
-        match form {
-            OperatorForm::Delta => dt * (1.0 - c.lambda * dt) / c.gamma,
-            _ => 1.0,
-        }
+        covariance_scale_of(c.lambda, c.gamma, form, dt)
     }
 
     fn build<T: Real, F: EstimatorForm, Np: Dim, V: EstimatorVisitor<T, Np>>(
@@ -525,9 +539,7 @@ impl EstimatorPlugin for UdEstimator {
         PMat<T, Np>: Send,
         PVec<T, Np>: Send,
     {
-        let mut cfg = RlsConfig::new(T::lit(ctx.dt), ctx.p0.clone());
-        cfg.alpha = T::lit(c.alpha);
-        cfg.gamma = T::lit(c.gamma);
+        let cfg = delta_config(ctx, c.alpha, c.gamma);
         let (cfg, forgetting) = if F::KIND == OperatorForm::Delta {
             (cfg, ExpForgetting::rate(c.lambda))
         } else {

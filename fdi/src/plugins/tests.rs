@@ -29,6 +29,13 @@ impl Tails {
             Tails::Upper => Mode::Upper,
         }
     }
+
+    fn of(m: Mode) -> Tails {
+        match m {
+            Mode::TwoSided => Tails::TwoSided,
+            Mode::Upper => Tails::Upper,
+        }
+    }
 }
 
 fn check_window(ctx: &TestContext, window: usize) -> Result<(), ConfigIssue> {
@@ -281,11 +288,7 @@ impl Default for CusumTable {
         CusumTable {
             drift: d.drift,
             h: d.h,
-            mode: if d.mode == Mode::Upper {
-                Tails::Upper
-            } else {
-                Tails::TwoSided
-            },
+            mode: Tails::of(d.mode),
             restart: d.restart,
         }
     }
@@ -416,11 +419,7 @@ impl Default for GlrTable {
         GlrTable {
             window: d.window,
             h: d.h,
-            mode: if d.mode == Mode::Upper {
-                Tails::Upper
-            } else {
-                Tails::TwoSided
-            },
+            mode: Tails::of(d.mode),
             restart: d.restart,
         }
     }
@@ -483,11 +482,7 @@ impl Default for PageHinkleyTable {
         PageHinkleyTable {
             delta: d.delta,
             h: d.h,
-            mode: if d.mode == Mode::Upper {
-                Tails::Upper
-            } else {
-                Tails::TwoSided
-            },
+            mode: Tails::of(d.mode),
             restart: d.restart,
         }
     }
