@@ -214,7 +214,11 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 quiet,
             } => study::montecarlo(reg, &scenario, runs, seed, threads, &shard, &out, quiet),
-            Command::Merge { dirs, out } => study::merge(&dirs, &out),
+            Command::Merge {
+                dirs,
+                out,
+                allow_mixed_versions,
+            } => study::merge(&dirs, &out, allow_mixed_versions),
             Command::Wordlength { out, quiet } => {
                 let r = crate::wordlength::wordlength(&out, quiet)?;
                 if !quiet {
@@ -408,5 +412,9 @@ pub enum Command {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
+        /// Merge shards written by different fdi versions (refused by default: they need not
+        /// compute the same runs). The merged `fdi_version` lists them.
+        #[arg(long)]
+        allow_mixed_versions: bool,
     },
 }

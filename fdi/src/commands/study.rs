@@ -145,8 +145,8 @@ pub fn montecarlo(
 }
 
 /// `fdi merge`.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), AppError> {
-    let study = montecarlo::merge(dirs)?;
+pub fn merge(dirs: &[PathBuf], out: &Path, allow_mixed_versions: bool) -> Result<(), AppError> {
+    let study = montecarlo::merge(dirs, allow_mixed_versions)?;
     let s = montecarlo::write(&study, out)?;
     print_study(&s)?;
     print(&format!(

@@ -26,6 +26,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
 
 use crate::calibration::{bank_with_calibration, calibrate};
 use crate::error::AppError;
@@ -77,6 +78,8 @@ pub struct StudyMeta {
     pub fdi_version: String,
     /// The scenario document.
     pub scenario: serde_json::Value,
+    /// SHA-256 (lower-case hex) of the scenario document's canonical JSON ([`scenario_sha256`]).
+    pub scenario_sha256: String,
     /// Which plug-ins ran.
     pub plugins: PluginsUsed,
     /// Runs per kind and point.
@@ -106,6 +109,45 @@ pub struct ShardFile {
 
 /// The format tag of `shard.json`.
 pub const SHARD_FORMAT: &str = "fdi-montecarlo-shard";
+
+/// SHA-256 (lower-case hex) of the canonical JSON of a scenario document: compact, the keys of
+/// every object sorted, strings and numbers as serde_json writes them (floats round-trip).
+pub fn scenario_sha256(doc: &serde_json::Value) -> String {
+    let mut text = String::new();
+    canonical_json(doc, &mut text);
+    format!("{:x}", Sha256::digest(text.as_bytes()))
+}
+
+fn canonical_json(v: &serde_json::Value, out: &mut String) {
+    use serde_json::Value;
+    match v {
+        Value::Object(m) => {
+            let mut keys: Vec<&String> = m.keys().collect();
+            keys.sort();
+            out.push('{');
+            for (i, k) in keys.into_iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                out.push_str(&Value::String(k.clone()).to_string());
+                out.push(':');
+                canonical_json(&m[k], out);
+            }
+            out.push('}');
+        }
+        Value::Array(a) => {
+            out.push('[');
+            for (i, x) in a.iter().enumerate() {
+                if i > 0 {
+                    out.push(',');
+                }
+                canonical_json(x, out);
+            }
+            out.push(']');
+        }
+        other => out.push_str(&other.to_string()),
+    }
+}
 
 /// Everything a shard computed: the rows and what is needed to summarise them.
 #[derive(Clone, Debug)]
@@ -289,6 +331,7 @@ pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result
     let mine = (0..opts.runs).filter(|i| i % shards == shard).count() as u64;
     let bar = opts.progress.bar(2 * mine * pts.len() as u64, "montecarlo");
     let work = || -> Result<Study, AppError> {
+        let scenario = scenario_json(exp);
         let mut layout: Option<Layout> = None;
         let mut rows = Vec::new();
         let mut thresholds = Vec::new();
@@ -315,7 +358,8 @@ pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result
             rows,
             meta: StudyMeta {
                 fdi_version: env!("CARGO_PKG_VERSION").to_string(),
-                scenario: scenario_json(exp),
+                scenario_sha256: scenario_sha256(&scenario),
+                scenario,
                 plugins: plugins_used(exp),
                 runs: opts.runs,
                 seed: exp.seed,
@@ -442,6 +486,16 @@ pub fn read(dir: &Path) -> Result<Study, AppError> {
             ),
         ));
     }
+    let hash = scenario_sha256(&shard.meta.scenario);
+    if hash != shard.meta.scenario_sha256 {
+        return Err(input(
+            &sj,
+            format!(
+                "`scenario_sha256` is {} but the scenario in the file hashes to {hash} (was shard.json edited?)",
+                shard.meta.scenario_sha256
+            ),
+        ));
+    }
     let runs = dir.join("runs.csv");
     let file = std::fs::File::open(&runs).map_err(|e| input(&runs, format!("cannot read: {e}")))?;
     let rows = rows::read_csv(
@@ -457,52 +511,270 @@ pub fn read(dir: &Path) -> Result<Study, AppError> {
     })
 }
 
+/// The run indices shard `index` of `count` owns in a study of `runs` runs per kind and point,
+/// written for a message: `1, 4, 7, …, 28` (all of them when there are at most four).
+fn run_list(index: u64, count: u64, runs: u64) -> String {
+    let mine: Vec<u64> = (index..runs).step_by(count as usize).collect();
+    match mine.len() {
+        0 => "no runs".into(),
+        1 => format!("run {}", mine[0]),
+        n if n <= 4 => format!(
+            "runs {}",
+            mine.iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        n => format!(
+            "runs {}, {}, {}, …, {}",
+            mine[0],
+            mine[1],
+            mine[2],
+            mine[n - 1]
+        ),
+    }
+}
+
+/// The dotted keys where two scenario documents differ, as `key: a vs b` (`unset` for a missing
+/// key), at most `limit` of them.
+fn scenario_diff(a: &serde_json::Value, b: &serde_json::Value, limit: usize) -> Vec<String> {
+    fn walk(a: &serde_json::Value, b: &serde_json::Value, path: &str, out: &mut Vec<String>) {
+        use serde_json::Value;
+        match (a, b) {
+            (Value::Object(x), Value::Object(y)) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let p = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    match (x.get(k), y.get(k)) {
+                        (Some(u), Some(v)) => walk(u, v, &p, out),
+                        (Some(u), None) => out.push(format!("{p}: {u} vs unset")),
+                        (None, Some(v)) => out.push(format!("{p}: unset vs {v}")),
+                        (None, None) => {}
+                    }
+                }
+            }
+            _ if a != b => out.push(format!("{path}: {a} vs {b}")),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk(a, b, "", &mut out);
+    if out.len() > limit {
+        out.truncate(limit);
+        out.push("…".into());
+    }
+    out
+}
+
+/// What differs between the study of a shard (`a`) and that of the reference shard (`b`), each as
+/// `what: a's vs b's`. Empty when they are one study (the fdi version is compared only when
+/// `versions`; the calibrated thresholds only when nothing they follow from differs).
+fn differences(a: &Study, b: &Study, versions: bool) -> Vec<String> {
+    let (x, y) = (&a.meta, &b.meta);
+    let mut out = Vec::new();
+    if x.scenario_sha256 != y.scenario_sha256 || x.scenario != y.scenario {
+        let short = |h: &str| h.chars().take(12).collect::<String>();
+        out.push(format!(
+            "scenario SHA-256 {}… vs {}… ({})",
+            short(&x.scenario_sha256),
+            short(&y.scenario_sha256),
+            scenario_diff(&x.scenario, &y.scenario, 3).join(", ")
+        ));
+    }
+    if x.seed != y.seed {
+        out.push(format!("seed {} vs {}", x.seed, y.seed));
+    }
+    if x.runs != y.runs {
+        out.push(format!("run count (--runs) {} vs {}", x.runs, y.runs));
+    }
+    if versions && x.fdi_version != y.fdi_version {
+        out.push(format!(
+            "fdi version {} vs {}",
+            x.fdi_version, y.fdi_version
+        ));
+    }
+    if x.plugins != y.plugins {
+        out.push("plug-ins differ".into());
+    }
+    if x.point_values != y.point_values {
+        out.push(format!(
+            "sweep points {:?} vs {:?}",
+            x.point_values, y.point_values
+        ));
+    } else if out.is_empty() && x.thresholds != y.thresholds {
+        // Thresholds follow from the scenario, seed and version: named only when those agree.
+        let region = |r: Option<&Option<Region>>| {
+            r.map(|r| serde_json::to_string(r).unwrap_or_default())
+                .unwrap_or_else(|| "none".into())
+        };
+        let (p, t) = x
+            .thresholds
+            .iter()
+            .zip(&y.thresholds)
+            .enumerate()
+            .find_map(|(p, (tx, ty))| {
+                tx.keys()
+                    .chain(ty.keys())
+                    .find(|k| tx.get(*k) != ty.get(*k))
+                    .map(|k| (p, k.clone()))
+            })
+            .unwrap_or_default();
+        out.push(format!(
+            "calibrated thresholds (point {p}, test {t}: {} vs {})",
+            region(x.thresholds.get(p).and_then(|m| m.get(&t))),
+            region(y.thresholds.get(p).and_then(|m| m.get(&t)))
+        ));
+    }
+    if a.layout != b.layout {
+        out.push("the columns of runs.csv".into());
+    }
+    out
+}
+
 /// Combines shards into exactly the study an unsharded run writes.
-pub fn merge(dirs: &[PathBuf]) -> Result<Study, AppError> {
+///
+/// The shards must be of one study (same scenario, seed, run count, sweep, thresholds and fdi
+/// version; mixed versions only with `allow_mixed_versions`), all made with the same shard count
+/// N, each index once and none missing (a shard that owns no runs may be left out). The merged
+/// study is shard `[0, 1]`; with mixed versions its `fdi_version` lists them (`0.1.0, 0.2.0`).
+pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppError> {
     let all = || {
         dirs.iter()
             .map(|d| d.display().to_string())
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let mut it = dirs.iter();
-    let first = it
-        .next()
-        .ok_or_else(|| AppError::Usage("merge needs at least one directory".into()))?;
-    let mut study = read(first)?;
-    for d in it {
-        let s = read(d)?;
-        if s.layout != study.layout || s.meta != study.meta {
-            let what = if s.meta.scenario != study.meta.scenario {
-                "the scenario differs"
-            } else if s.meta.runs != study.meta.runs {
-                "the run count differs"
-            } else if s.meta.seed != study.meta.seed {
-                "the seed differs"
-            } else if s.meta.fdi_version != study.meta.fdi_version {
-                "it was written by another fdi version"
-            } else if s.meta.thresholds != study.meta.thresholds {
-                "the calibrated thresholds differ"
-            } else {
-                "the columns or sweep points differ"
-            };
-            return Err(AppError::Input {
-                file: d.display().to_string(),
-                message: format!(
-                    "this shard belongs to a different study than {}: {what}",
-                    first.display()
+    let bad = |d: &Path, message: String| AppError::Input {
+        file: d.display().to_string(),
+        message,
+    };
+    if dirs.is_empty() {
+        return Err(AppError::Usage("merge needs at least one directory".into()));
+    }
+    let shards: Vec<(&Path, Study)> = dirs
+        .iter()
+        .map(|d| read(d).map(|s| (d.as_path(), s)))
+        .collect::<Result<_, _>>()?;
+    let (first, reference) = &shards[0];
+    // One study.
+    for (d, s) in &shards[1..] {
+        if !allow_mixed_versions && s.meta.fdi_version != reference.meta.fdi_version {
+            return Err(bad(
+                d,
+                format!(
+                    "made by fdi {}, {} by fdi {}: shards of different versions need not compute the same runs (--allow-mixed-versions merges them anyway)",
+                    s.meta.fdi_version,
+                    first.display(),
+                    reference.meta.fdi_version
                 ),
-            });
+            ));
         }
+        let diff = differences(s, reference, false);
+        if !diff.is_empty() {
+            return Err(bad(
+                d,
+                format!(
+                    "belongs to a different study than {} (this shard's vs that one's): {}",
+                    first.display(),
+                    diff.join("; ")
+                ),
+            ));
+        }
+    }
+    // One shard count: the most common one (the first shard's on a tie).
+    let mut counts: Vec<(u64, usize)> = Vec::new();
+    for (_, s) in &shards {
+        match counts.iter_mut().find(|(n, _)| *n == s.shard.1) {
+            Some((_, k)) => *k += 1,
+            None => counts.push((s.shard.1, 1)),
+        }
+    }
+    let n = counts
+        .iter()
+        .fold(counts[0], |best, &c| if c.1 > best.1 { c } else { best })
+        .0;
+    for (d, s) in &shards {
+        if s.shard.1 != n {
+            return Err(bad(
+                d,
+                format!(
+                    "made with --shard {}/{}, the others with /{n}",
+                    s.shard.0, s.shard.1
+                ),
+            ));
+        }
+    }
+    // Each index once, none missing.
+    let runs = reference.meta.runs;
+    let points = reference.meta.point_values.len();
+    let mut seen: BTreeMap<u64, &Path> = BTreeMap::new();
+    for (d, s) in &shards {
+        let i = s.shard.0;
+        if let Some(other) = seen.insert(i, d) {
+            return Err(bad(
+                d,
+                format!(
+                    "duplicate shard: this is shard {i} of {n} ({}), and so is {}",
+                    run_list(i, n, runs),
+                    other.display()
+                ),
+            ));
+        }
+        if let Some(r) = s.rows.iter().find(|r| r.run % n != i || r.run >= runs) {
+            return Err(bad(
+                d,
+                format!(
+                    "runs.csv holds run {}, which is not in shard {i} of {n}",
+                    r.run
+                ),
+            ));
+        }
+        let owned = (i..runs).step_by(n as usize).count();
+        if s.rows.len() != 2 * points * owned {
+            return Err(bad(
+                d,
+                format!(
+                    "runs.csv holds {} rows, shard {i} of {n} has {} (2 kinds × {points} points × {owned} runs)",
+                    s.rows.len(),
+                    2 * points * owned
+                ),
+            ));
+        }
+    }
+    let missing: Vec<String> = (0..n.min(runs))
+        .filter(|i| !seen.contains_key(i))
+        .map(|i| format!("shard {i} of {n} ({}) is missing", run_list(i, n, runs)))
+        .collect();
+    if !missing.is_empty() {
+        return Err(AppError::Input {
+            file: all(),
+            message: missing.join("; "),
+        });
+    }
+    let mut versions: Vec<&str> = shards
+        .iter()
+        .map(|(_, s)| s.meta.fdi_version.as_str())
+        .collect();
+    versions.sort_unstable();
+    versions.dedup();
+    let version = versions.join(", ");
+    let mut shards = shards.into_iter();
+    let (_, mut study) = shards.next().expect("at least one shard");
+    for (_, s) in shards {
         study.rows.extend(s.rows);
     }
+    study.meta.fdi_version = version;
     study.rows.sort_by_key(|r| r.key());
     for w in study.rows.windows(2) {
         if w[0].key() == w[1].key() {
             return Err(AppError::Input {
                 file: all(),
                 message: format!(
-                    "run {} ({}) of point {} appears in two shards",
+                    "run {} ({}) of point {} appears twice",
                     w[0].run,
                     w[0].kind.name(),
                     w[0].point
@@ -510,16 +782,12 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Study, AppError> {
             });
         }
     }
-    let expected = 2 * study.meta.runs as usize * study.meta.point_values.len();
+    let expected = 2 * runs as usize * points;
     if study.rows.len() != expected {
-        return Err(AppError::Input {
-            file: all(),
-            message: format!(
-                "the shards hold {} runs, the study has {expected} ({} per kind and point): a shard is missing",
-                study.rows.len(),
-                study.meta.runs
-            ),
-        });
+        return Err(AppError::Internal(format!(
+            "merged {} runs, the study has {expected}",
+            study.rows.len()
+        )));
     }
     study.shard = (0, 1);
     Ok(study)
@@ -535,5 +803,23 @@ mod tests {
         for bad in ["4/4", "x/2", "1", "1/0"] {
             assert!(parse_shard(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn scenario_hash_is_of_compact_sorted_json() {
+        let doc = serde_json::json!({"b": 1, "a": {"d": "x", "c": [1.5, true]}});
+        let text = r#"{"a":{"c":[1.5,true],"d":"x"},"b":1}"#;
+        assert_eq!(
+            scenario_sha256(&doc),
+            format!("{:x}", Sha256::digest(text.as_bytes()))
+        );
+    }
+
+    #[test]
+    fn run_lists_are_short() {
+        assert_eq!(run_list(1, 3, 30), "runs 1, 4, 7, …, 28");
+        assert_eq!(run_list(1, 3, 8), "runs 1, 4, 7");
+        assert_eq!(run_list(1, 3, 3), "run 1");
+        assert_eq!(run_list(3, 4, 3), "no runs");
     }
 }
