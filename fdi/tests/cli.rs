@@ -652,6 +652,246 @@ fn merge_keeps_one_sided_calibrated_regions() {
     assert!(sm["points"][0]["thresholds"]["chi2"]["upper"].is_number());
 }
 
+/// Every file of a study directory, by name.
+fn study_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn assert_same_study(a: &Path, b: &Path, what: &str) {
+    let (fa, fb) = (study_files(a), study_files(b));
+    let names = |f: &[(String, Vec<u8>)]| f.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&fa), names(&fb), "{what}: different files");
+    for f in ["runs.csv", "summary.json", "shard.json"] {
+        assert!(fa.iter().any(|x| x.0 == f), "{what}: no {f}");
+    }
+    for ((name, x), (_, y)) in fa.iter().zip(&fb) {
+        assert!(x == y, "{what}: {name} differs");
+    }
+}
+
+#[test]
+fn merge_is_byte_for_byte_on_the_default_scenario() {
+    // The default scenario (shortened, calibrated on 2 runs), 3 seeds × shard counts 2 and 3:
+    // merging the shards, or the unsharded folder alone, writes exactly the unsharded files.
+    let d = tempfile::tempdir().unwrap();
+    let text = ok(&["scenario", "--print-default"]);
+    assert!(text.contains("duration = 3.0") && text.contains("calibration_runs = 10"));
+    let s = write(
+        d.path(),
+        "s.toml",
+        &text
+            .replace("duration = 3.0", "duration = 1.8")
+            .replace("calibration_runs = 10", "calibration_runs = 2"),
+    );
+    let sp = s.to_str().unwrap();
+    let o = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for seed in ["1", "7", "20240611"] {
+        let mc = |shard: &str, out: &str| {
+            ok(&[
+                "montecarlo",
+                sp,
+                "--runs",
+                "5",
+                "--seed",
+                seed,
+                "--shard",
+                shard,
+                "--out",
+                &o(out),
+                "--quiet",
+            ]);
+        };
+        let all = format!("all-{seed}");
+        mc("0/1", &all);
+        for n in [2, 3] {
+            let parts: Vec<String> = (0..n).map(|i| format!("s{seed}-{i}of{n}")).collect();
+            for (i, p) in parts.iter().enumerate() {
+                mc(&format!("{i}/{n}"), p);
+            }
+            let m = format!("m{seed}-{n}");
+            let mut args = vec!["merge".to_string()];
+            // Any order of the directories.
+            args.extend(parts.iter().rev().map(|p| o(p)));
+            args.extend(["--out".into(), o(&m)]);
+            ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+            assert_same_study(
+                Path::new(&o(&all)),
+                Path::new(&o(&m)),
+                &format!("seed {seed}, {n} shards"),
+            );
+        }
+        let m1 = format!("m{seed}-1");
+        ok(&["merge", &o(&all), "--out", &o(&m1)]);
+        assert_same_study(
+            Path::new(&o(&all)),
+            Path::new(&o(&m1)),
+            &format!("seed {seed}, unsharded folder merged alone"),
+        );
+        let sj = json(&Path::new(&o(&m1)).join("shard.json"));
+        assert_eq!(sj["shard"], serde_json::json!([0, 1]));
+        assert_eq!(sj["meta"]["fdi_version"], env!("CARGO_PKG_VERSION"));
+        let h = sj["meta"]["scenario_sha256"].as_str().unwrap();
+        assert!(h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit()));
+    }
+}
+
+#[test]
+fn merge_names_the_shard_and_what_is_wrong() {
+    let d = tempfile::tempdir().unwrap();
+    let base = "[run]\nduration = 1.6\n[tests]\ncalibrate = false\n";
+    let s = scenario(d.path(), "s.toml", base);
+    let other = scenario(
+        d.path(),
+        "o.toml",
+        &base.replace("duration = 1.6", "duration = 1.7"),
+    );
+    let o = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let mc = |sc: &Path, extra: &[&str], out: &str| {
+        let mut a = vec!["montecarlo", sc.to_str().unwrap()];
+        if !extra.contains(&"--runs") {
+            a.extend(["--runs", "3"]);
+        }
+        a.extend(extra);
+        a.extend(["--out", out, "--quiet"]);
+        ok(&a);
+    };
+    for i in 0..3 {
+        mc(&s, &["--shard", &format!("{i}/3")], &o(&format!("s{i}")));
+    }
+    let bad = o("bad");
+    let refused = |args: &[&str], needles: &[&str]| {
+        let mut a = vec!["merge"];
+        a.extend(args);
+        a.extend(["--out", bad.as_str()]);
+        fails(&a, needles);
+        assert!(!Path::new(&bad).exists(), "{args:?}: output left behind");
+    };
+    let (s0, s1, s2) = (o("s0"), o("s1"), o("s2"));
+    // A missing shard, by index and run range.
+    refused(&[&s0, &s2], &[&s0, &s2, "shard 1 of 3 (run 1) is missing"]);
+    // A shard made with another N.
+    let h = o("half");
+    mc(&s, &["--shard", "1/2"], &h);
+    refused(
+        &[&s0, &h, &s2],
+        &[&h, "made with --shard 1/2, the others with /3"],
+    );
+    // A duplicate index.
+    let dup = o("s1-again");
+    std::fs::create_dir(&dup).unwrap();
+    for f in std::fs::read_dir(&s1).unwrap() {
+        let f = f.unwrap();
+        std::fs::copy(f.path(), Path::new(&dup).join(f.file_name())).unwrap();
+    }
+    refused(
+        &[&s0, &s1, &dup, &s2],
+        &[&dup, &s1, "duplicate shard", "shard 1 of 3 (run 1)"],
+    );
+    // Different studies: what differs.
+    let seed = o("seed2");
+    mc(&s, &["--shard", "1/3", "--seed", "2"], &seed);
+    refused(
+        &[&s0, &seed, &s2],
+        &[&seed, "different study than", &s0, "seed 2 vs 1"],
+    );
+    let runs = o("runs4");
+    mc(&s, &["--shard", "1/3", "--runs", "4"], &runs);
+    refused(&[&s0, &runs, &s2], &[&runs, "run count (--runs) 4 vs 3"]);
+    let sc = o("scenario");
+    mc(&other, &["--shard", "1/3"], &sc);
+    refused(
+        &[&s0, &sc, &s2],
+        &[&sc, "scenario SHA-256", "run.duration: 1.7 vs 1.6"],
+    );
+    // Another fdi version: refused unless --allow-mixed-versions.
+    let old = o("old");
+    std::fs::create_dir(&old).unwrap();
+    for f in std::fs::read_dir(&s1).unwrap() {
+        let f = f.unwrap();
+        std::fs::copy(f.path(), Path::new(&old).join(f.file_name())).unwrap();
+    }
+    let sj = Path::new(&old).join("shard.json");
+    let this = format!("\"fdi_version\": \"{}\"", env!("CARGO_PKG_VERSION"));
+    let text = std::fs::read_to_string(&sj).unwrap();
+    assert!(text.contains(&this));
+    std::fs::write(&sj, text.replace(&this, "\"fdi_version\": \"0.0.1-old\"")).unwrap();
+    refused(
+        &[&s0, &old, &s2],
+        &[&old, "made by fdi 0.0.1-old", "--allow-mixed-versions"],
+    );
+    let m = o("mixed");
+    ok(&[
+        "merge",
+        &s0,
+        &old,
+        &s2,
+        "--out",
+        &m,
+        "--allow-mixed-versions",
+    ]);
+    let all = o("all");
+    mc(&s, &[], &all);
+    let read = |dir: &str, f: &str| std::fs::read(Path::new(dir).join(f)).unwrap();
+    assert!(read(&all, "runs.csv") == read(&m, "runs.csv"));
+    let v = json(&Path::new(&m).join("shard.json"));
+    assert_eq!(
+        v["meta"]["fdi_version"],
+        format!("0.0.1-old, {}", env!("CARGO_PKG_VERSION"))
+    );
+    // An edited scenario no longer matches its hash.
+    let text = std::fs::read_to_string(&sj).unwrap();
+    std::fs::write(&sj, text.replace("\"duration\": 1.6", "\"duration\": 1.5")).unwrap();
+    refused(
+        &[&s0, &old, &s2],
+        &["shard.json", "scenario_sha256", "edited"],
+    );
+}
+
+#[test]
+fn merge_names_differing_calibrated_thresholds() {
+    let d = tempfile::tempdir().unwrap();
+    let s = scenario(
+        d.path(),
+        "s.toml",
+        "[run]\nduration = 1.6\n[tests]\nenabled = [\"chi2\"]\ncalibration_runs = 2\n",
+    );
+    let o = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for i in 0..2 {
+        ok(&[
+            "montecarlo",
+            s.to_str().unwrap(),
+            "--runs",
+            "3",
+            "--shard",
+            &format!("{i}/2"),
+            "--out",
+            &o(&format!("s{i}")),
+            "--quiet",
+        ]);
+    }
+    let sj = Path::new(&o("s1")).join("shard.json");
+    let mut v = json(&sj);
+    let up = &mut v["meta"]["thresholds"][0]["chi2"]["upper"];
+    *up = serde_json::json!(up.as_f64().unwrap() + 1.0);
+    std::fs::write(&sj, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    fails(
+        &["merge", &o("s0"), &o("s1"), "--out", &o("bad")],
+        &[&o("s1"), "calibrated thresholds (point 0, test chi2"],
+    );
+    assert!(!Path::new(&o("bad")).exists());
+}
+
 #[test]
 fn montecarlo_sweep_writes_table_and_plots() {
     let d = tempfile::tempdir().unwrap();
