@@ -28,7 +28,7 @@
 //! sc.set_number("tests.calibration_runs", 2.0)?;
 //! let exp = Experiment::resolve(&reg, &sc, Overrides::default())?;
 //! let out = std::env::temp_dir().join(format!("fdi-doc-{}", std::process::id()));
-//! let run = run_experiment(&exp, Input::Simulated, &out, Progress::new(true))?;
+//! let run = run_experiment(&exp, Input::Simulated, &out, Progress::new(true), false)?;
 //! // a1 = k_i²/(mR): R × 1.9 → a1/1.9, a relative change of 1 − 1/1.9 ≈ 0.47 (paper: 0.47).
 //! let change = run.summary.model.relative_change.as_ref().unwrap()["a1"].0;
 //! assert!((change - 0.47).abs() < 0.05, "Δa1/a1 = {change}");

@@ -73,12 +73,15 @@ pub fn scenario_json(exp: &Experiment) -> serde_json::Value {
     serde_json::to_value(&exp.scenario.doc).unwrap_or(serde_json::Value::Null)
 }
 
-/// Runs the experiment once and writes its outputs into `out` (atomically).
+/// Runs the experiment once and writes its outputs into `out` (atomically, as one output set:
+/// [`crate::output::Staged`]). `force` writes into a non-empty `out` that holds no fdi outputs
+/// (refused with exit code 2 otherwise).
 pub fn run_experiment(
     exp: &Experiment,
     input: Input,
     out: &Path,
     progress: Progress,
+    force: bool,
 ) -> Result<RunOutcome, AppError> {
     let simulated = matches!(input, Input::Simulated);
     let cal = if simulated {
@@ -115,7 +118,7 @@ pub fn run_experiment(
     let before_end = split.unwrap_or_else(|| exp.monitor_start.min(steps));
     let before = (before_end.saturating_sub(win), before_end);
     let after = (steps.saturating_sub(win), steps);
-    let staged = Staged::new(out)?;
+    let staged = Staged::new(out, force)?;
     let traj_path = staged.path("trajectory.csv");
     let file = File::create(&traj_path).map_err(|e| AppError::io(&traj_path, e))?;
     let mut traj = TrajectoryCsv::new(

@@ -993,14 +993,16 @@ fn progress(quiet: bool, len: u64) -> ProgressBar {
 }
 
 /// Runs the study of `cfg` and writes `wordlength.csv` and `wordlength.png` into `out` atomically
-/// ([`Staged`]: nothing is left behind on failure). `quiet` hides the progress bar.
+/// ([`Staged`]: nothing is left behind on failure). `quiet` hides the progress bar; `force` writes
+/// into a non-empty `out` that holds no fdi outputs (refused otherwise).
 pub fn wordlength_with(
     cfg: &WordlengthConfig,
     out: &Path,
     quiet: bool,
+    force: bool,
 ) -> Result<WordlengthReport, AppError> {
     cfg.validate()?;
-    let staged = Staged::new(out)?;
+    let staged = Staged::new(out, force)?;
     let pb = progress(quiet, cfg.dts.len() as u64);
     let mut rows = Vec::with_capacity(6 * cfg.dts.len());
     for &dt in &cfg.dts {
@@ -1020,11 +1022,11 @@ pub fn wordlength_with(
     })
 }
 
-/// `fdi wordlength [--out DIR] [--quiet]`: the default study ([`WordlengthConfig::default`]) into
+/// `fdi wordlength [--out DIR] [--quiet]` (without `--force`): the default study ([`WordlengthConfig::default`]) into
 /// `out` (the CLI's default is `out/wordlength`). Returns the rows for the CLI to print
 /// ([`WordlengthReport::table`]).
 pub fn wordlength(out: &Path, quiet: bool) -> Result<WordlengthReport, AppError> {
-    wordlength_with(&WordlengthConfig::default(), out, quiet)
+    wordlength_with(&WordlengthConfig::default(), out, quiet, false)
 }
 
 #[cfg(test)]

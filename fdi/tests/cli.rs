@@ -939,3 +939,128 @@ fn montecarlo_sweep_writes_table_and_plots() {
         &["fault.nope"],
     );
 }
+
+/// Names in a folder, sorted.
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// The files the output manifest of `dir` lists.
+fn manifest(dir: &Path) -> Vec<String> {
+    let m = json(&dir.join(".fdi-outputs.json"));
+    assert_eq!(m["format"], "fdi-outputs");
+    assert_eq!(m["version"], 1);
+    serde_json::from_value(m["files"].clone()).unwrap()
+}
+
+#[test]
+fn an_output_folder_holds_one_output_set() {
+    let d = tempfile::tempdir().unwrap();
+    let quick = "[run]\nduration = 1.6\n[tests]\ncalibrate = false\n";
+    let sweep = scenario(
+        d.path(),
+        "sweep.toml",
+        &format!("{quick}[sweep]\nkey = \"fault.R.factor\"\nvalues = [1.0, 1.9]\n"),
+    );
+    let plain = scenario(d.path(), "plain.toml", quick);
+    let o = d.path().join("o");
+    let os = o.to_str().unwrap();
+    let mc = |s: &Path| {
+        ok(&[
+            "montecarlo",
+            s.to_str().unwrap(),
+            "--runs",
+            "2",
+            "--out",
+            os,
+            "--quiet",
+        ]);
+    };
+    // (a) A study without sweep after a sweep study: no sweep.csv nor its figure left.
+    mc(&sweep);
+    assert!(o.join("sweep.csv").exists());
+    assert!(manifest(&o).contains(&"sweep.csv".to_string()));
+    mc(&plain);
+    assert!(!o.join("sweep.csv").exists());
+    assert!(!o.join("detection_vs_sweep.png").exists());
+    let mut listed = manifest(&o);
+    listed.push(".fdi-outputs.json".into());
+    listed.sort();
+    assert_eq!(names(&o), listed);
+    // A file the user put there is never touched.
+    std::fs::write(o.join("mine.txt"), "m").unwrap();
+    // (c) A run after a study: the study's files go, the run's come.
+    ok(&["run", plain.to_str().unwrap(), "--out", os, "--quiet"]);
+    for f in ["runs.csv", "shard.json", "roc.png", "delays.png"] {
+        assert!(!o.join(f).exists(), "{f} of the study left behind");
+    }
+    assert!(o.join("trajectory.csv").exists());
+    assert!(o.join("summary.json").exists());
+    assert_eq!(std::fs::read(o.join("mine.txt")).unwrap(), b"m");
+    let listed = manifest(&o);
+    assert!(listed.contains(&"trajectory.csv".to_string()), "{listed:?}");
+    assert!(!listed.contains(&"mine.txt".to_string()));
+    // And a study after the run: no trajectory.csv next to the study's summary.json.
+    mc(&plain);
+    assert!(!o.join("trajectory.csv").exists());
+    assert!(o.join("runs.csv").exists());
+    assert_eq!(std::fs::read(o.join("mine.txt")).unwrap(), b"m");
+}
+
+#[test]
+fn a_folder_without_fdi_outputs_is_refused_unless_forced() {
+    let d = tempfile::tempdir().unwrap();
+    let s = scenario(
+        d.path(),
+        "s.toml",
+        "[run]\nduration = 1.6\n[tests]\ncalibrate = false\n",
+    );
+    let o = d.path().join("notes");
+    std::fs::create_dir(&o).unwrap();
+    std::fs::write(o.join("notes.txt"), "keep me").unwrap();
+    let args = |force: bool| {
+        let mut a = vec![
+            "run",
+            s.to_str().unwrap(),
+            "--out",
+            o.to_str().unwrap(),
+            "--quiet",
+        ];
+        if force {
+            a.push("--force");
+        }
+        a.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let refused = args(false);
+    let refused: Vec<&str> = refused.iter().map(String::as_str).collect();
+    fails(&refused, &[o.to_str().unwrap(), "--force"]);
+    assert_eq!(names(&o), ["notes.txt"]);
+    assert_eq!(std::fs::read(o.join("notes.txt")).unwrap(), b"keep me");
+    // Nothing staged is left next to it either.
+    assert_eq!(names(d.path()), ["notes", "s.toml"]);
+    let forced = args(true);
+    let forced: Vec<&str> = forced.iter().map(String::as_str).collect();
+    ok(&forced);
+    assert_eq!(std::fs::read(o.join("notes.txt")).unwrap(), b"keep me");
+    assert!(o.join("trajectory.csv").exists());
+    assert!(!manifest(&o).contains(&"notes.txt".to_string()));
+    // Now it holds fdi outputs: a second run needs no --force and keeps notes.txt.
+    ok(&refused);
+    assert_eq!(std::fs::read(o.join("notes.txt")).unwrap(), b"keep me");
+    // An empty existing folder is fine.
+    let e = d.path().join("empty");
+    std::fs::create_dir(&e).unwrap();
+    ok(&[
+        "run",
+        s.to_str().unwrap(),
+        "--out",
+        e.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(e.join("summary.json").exists());
+}

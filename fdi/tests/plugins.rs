@@ -170,6 +170,7 @@ fn the_plant_brings_its_labels_units_and_physical_map() {
         Input::Simulated,
         &dir.path().join("dc"),
         Progress::new(true),
+        false,
     )
     .unwrap();
     // A friction fault is seen as one — not as the R of the swapped root of the map's quadratic

@@ -125,7 +125,7 @@ fn the_study_writes_csv_and_plot_and_marks_inapplicable_rows() {
     let out = dir.path().join("wl");
     // T = 10 ms: the reference loop is unstable there and paper2's prefilter needs T < 2·Tm; no
     // ordering of the realisations is assumed at this T (SPEC 9: shift may be the better one).
-    let report = wordlength_with(&short(&[1e-2, 2e-4]), &out, true).unwrap();
+    let report = wordlength_with(&short(&[1e-2, 2e-4]), &out, true, false).unwrap();
     assert_eq!(report.rows.len(), 12);
     let text = std::fs::read_to_string(&report.csv).unwrap();
     let mut lines = text.lines();

@@ -33,7 +33,7 @@
 //! sc.set_number("tests.calibration_runs", 4.0)?;
 //! let exp = Experiment::resolve(cli.registry(), &sc, Overrides::default())?;
 //! let out = std::env::temp_dir().join(format!("two-tank-doc-{}", std::process::id()));
-//! let run = run_experiment(&exp, Input::Simulated, &out, Progress::new(true))?;
+//! let run = run_experiment(&exp, Input::Simulated, &out, Progress::new(true), false)?;
 //! assert_eq!(run.summary.plugins.plant, "two_tank");
 //! assert_eq!(run.summary.physical.names, ["area1", "area2"]);
 //! assert_eq!(run.summary.isolated, ["area2"]); // area2 × 0.6: the clog is found

@@ -145,6 +145,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 seed,
                 duration,
                 quiet,
+                force,
             } => {
                 let sc = Scenario::default_scenario();
                 let exp = Experiment::resolve(
@@ -168,17 +169,18 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     },
                     e => e,
                 })?;
-                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet))?;
+                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet), force)?;
                 tools::finish_run(&o, quiet)
             }
             Command::Run {
                 scenario,
                 out,
                 quiet,
+                force,
             } => {
                 let sc = Scenario::load(&scenario)?;
                 let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
-                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet))?;
+                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet), force)?;
                 tools::finish_run(&o, quiet)
             }
             Command::Estimate {
@@ -191,6 +193,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 nan,
                 quiet,
+                force,
             } => study::estimate(
                 reg,
                 &study::EstimateArgs {
@@ -203,6 +206,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     out,
                     nan,
                     quiet,
+                    force,
                 },
             ),
             Command::Montecarlo {
@@ -213,14 +217,19 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 shard,
                 out,
                 quiet,
-            } => study::montecarlo(reg, &scenario, runs, seed, threads, &shard, &out, quiet),
+                force,
+            } => study::montecarlo(
+                reg, &scenario, runs, seed, threads, &shard, &out, quiet, force,
+            ),
             Command::Merge {
                 dirs,
                 out,
                 allow_mixed_versions,
-            } => study::merge(&dirs, &out, allow_mixed_versions),
-            Command::Wordlength { out, quiet } => {
-                let r = crate::wordlength::wordlength(&out, quiet)?;
+                force,
+            } => study::merge(&dirs, &out, allow_mixed_versions, force),
+            Command::Wordlength { out, quiet, force } => {
+                let cfg = crate::wordlength::WordlengthConfig::default();
+                let r = crate::wordlength::wordlength_with(&cfg, &out, quiet, force)?;
                 if !quiet {
                     tools::print(&r.table())?;
                     tools::print(&format!("outputs in {}\n", out.display()))?;
@@ -311,6 +320,10 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
+        /// keeping its other files.
+        #[arg(long)]
+        force: bool,
     },
     /// Run any scenario file like `reproduce`.
     #[command(
@@ -325,6 +338,10 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
+        /// keeping its other files.
+        #[arg(long)]
+        force: bool,
     },
     /// Run the structure, estimator and residual tests on your own recorded CSV data.
     #[command(
@@ -361,6 +378,10 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
+        /// keeping its other files.
+        #[arg(long)]
+        force: bool,
     },
     /// Monte Carlo study: N fault and N fault-free runs (optionally swept), detection statistics.
     #[command(
@@ -390,6 +411,10 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
+        /// keeping its other files.
+        #[arg(long)]
+        force: bool,
     },
     /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs.
     #[command(after_help = "Example:\n  fdi wordlength --out out/wordlength\n\n\
@@ -402,6 +427,10 @@ pub enum Command {
         /// No progress output, no table.
         #[arg(long)]
         quiet: bool,
+        /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
+        /// keeping its other files.
+        #[arg(long)]
+        force: bool,
     },
     /// Merge shard directories of one study into what an unsharded run writes.
     #[command(after_help = "Example:\n  fdi merge out/mc-0 out/mc-1 --out out/mc")]
@@ -416,5 +445,9 @@ pub enum Command {
         /// compute the same runs). The merged `fdi_version` lists them.
         #[arg(long)]
         allow_mixed_versions: bool,
+        /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
+        /// keeping its other files.
+        #[arg(long)]
+        force: bool,
     },
 }

@@ -34,6 +34,8 @@ pub struct EstimateArgs {
     pub nan: NanPolicy,
     /// Quiet.
     pub quiet: bool,
+    /// Write into a non-empty folder without fdi outputs.
+    pub force: bool,
 }
 
 /// `fdi estimate`: the structure, estimator and tests on recorded data.
@@ -94,6 +96,7 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
         },
         &a.out,
         Progress::new(a.quiet),
+        a.force,
     )?;
     if !a.quiet && missing > 0 {
         print(&format!("{missing} samples marked missing (--nan skip)\n"))?;
@@ -112,6 +115,7 @@ pub fn montecarlo(
     shard: &str,
     out: &Path,
     quiet: bool,
+    force: bool,
 ) -> Result<(), AppError> {
     let sc = Scenario::load(scenario)?;
     let exp = Experiment::resolve(
@@ -131,7 +135,7 @@ pub fn montecarlo(
     let t0 = std::time::Instant::now();
     let study = montecarlo::simulate(reg, &exp, &opts)?;
     let secs = t0.elapsed().as_secs_f64();
-    let s = montecarlo::write(&study, out)?;
+    let s = montecarlo::write(&study, out, force)?;
     if !quiet {
         print_study(&s)?;
         print(&format!(
@@ -145,9 +149,14 @@ pub fn montecarlo(
 }
 
 /// `fdi merge`.
-pub fn merge(dirs: &[PathBuf], out: &Path, allow_mixed_versions: bool) -> Result<(), AppError> {
+pub fn merge(
+    dirs: &[PathBuf],
+    out: &Path,
+    allow_mixed_versions: bool,
+    force: bool,
+) -> Result<(), AppError> {
     let study = montecarlo::merge(dirs, allow_mixed_versions)?;
-    let s = montecarlo::write(&study, out)?;
+    let s = montecarlo::write(&study, out, force)?;
     print_study(&s)?;
     print(&format!(
         "merged {} shards into {}\n",

@@ -429,10 +429,12 @@ fn json<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, AppError> {
 }
 
 /// Writes a study into `out` atomically: runs.csv, summary.json, shard.json (for `merge`),
-/// sweep.csv (with a sweep) and the figures. Returns the summary.
-pub fn write(study: &Study, out: &Path) -> Result<StudySummary, AppError> {
+/// sweep.csv (with a sweep) and the figures, as one output set ([`crate::output::Staged`]: files
+/// of an earlier set in `out` are removed; `force` writes into a non-empty `out` that holds no fdi
+/// outputs). Returns the summary.
+pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, AppError> {
     let s = summary::summary(study)?;
-    let staged = Staged::new(out)?;
+    let staged = Staged::new(out, force)?;
     let runs = staged.path("runs.csv");
     let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
     let w = rows::write_csv(
