@@ -937,6 +937,14 @@ impl Registry {
         }
     }
 
+    /// The same plants and tests with other structure and estimator lists.
+    pub fn rebind<Ss: StructureList, Es: EstimatorList>(self) -> Registry {
+        let mut r = Registry::with_lists::<Ss, Es>();
+        r.plants = self.plants;
+        r.tests = self.tests;
+        r
+    }
+
     /// Registers a plant (a later one with the same name replaces the earlier).
     pub fn add_plant<P: PlantPlugin>(&mut self) {
         self.plants.retain(|p| p.info().name != P::NAME);

@@ -351,8 +351,8 @@ pub struct TestsSection {
     /// `per_sample` | `per_run`.
     #[serde(default = "default_cal_target")]
     pub calibration_target: CalibrationTarget,
-    /// Target rate of the calibration (required when `calibrate = true`: there is no safe
-    /// default shared by every test, so it defaults to 0.1, the paper's ξ, and says so).
+    /// Target rate of the calibration, in (0, 1) (default 0.1, the paper's ξ; each test has its
+    /// own nominal α, so this is not derived from one).
     #[serde(default = "default_cal_rate")]
     pub calibration_rate: f64,
     /// Test tables by test name.

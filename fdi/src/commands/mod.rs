@@ -169,8 +169,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     },
                     e => e,
                 })?;
-                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet), force)?;
-                tools::finish_run(&o, quiet)
+                simulate_into(&exp, &out, quiet, force)
             }
             Command::Run {
                 scenario,
@@ -180,8 +179,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
             } => {
                 let sc = Scenario::load(&scenario)?;
                 let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
-                let o = run_experiment(&exp, Input::Simulated, &out, Progress::new(quiet), force)?;
-                tools::finish_run(&o, quiet)
+                simulate_into(&exp, &out, quiet, force)
             }
             Command::Estimate {
                 data,
@@ -240,14 +238,15 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
     }
 }
 
-impl Registry {
-    /// The same plants and tests with other structure and estimator lists.
-    pub fn rebind<Ss: StructureList, Es: EstimatorList>(self) -> Registry {
-        let mut r = Registry::with_lists::<Ss, Es>();
-        r.plants = self.plants;
-        r.tests = self.tests;
-        r
-    }
+/// `reproduce` and `run`: one simulated run into `out`, then the table.
+fn simulate_into(
+    exp: &Experiment,
+    out: &std::path::Path,
+    quiet: bool,
+    force: bool,
+) -> Result<(), AppError> {
+    let o = run_experiment(exp, Input::Simulated, out, Progress::new(quiet), force)?;
+    tools::finish_run(&o, quiet)
 }
 
 /// Fault detection and isolation by recursive parameter estimation in the delta operator.

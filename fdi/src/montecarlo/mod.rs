@@ -765,7 +765,9 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     versions.dedup();
     let version = versions.join(", ");
     let mut shards = shards.into_iter();
-    let (_, mut study) = shards.next().expect("at least one shard");
+    let Some((_, mut study)) = shards.next() else {
+        return Err(AppError::Usage("merge needs at least one directory".into()));
+    };
     for (_, s) in shards {
         study.rows.extend(s.rows);
     }
