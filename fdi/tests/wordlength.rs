@@ -155,3 +155,57 @@ fn the_study_writes_csv_and_plot_and_marks_inapplicable_rows() {
     assert_eq!(left.len(), 1, "{left:?}");
     println!("{}", report.table());
 }
+
+/// (a) measures rounding only: every f64 and f32 pole error of the study's T grid equals the
+/// 80-digit mpmath value of `tools/reference/wordlength_reference.py` (mpmath 1.3.0) — exact
+/// coefficients, rounded to nearest, roots of the rounded ones — to 1e-6 relative. fdi's own f64
+/// discretisation and root finding would miss the f64 z values by up to 577× (the 1.8e-9
+/// against 4.9e-11 at 0.1 ms).
+#[test]
+fn pole_errors_are_rounding_only_and_match_mpmath() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/wordlength_rounding.json"
+    ))
+    .unwrap();
+    let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let model =
+        fdi::wordlength::PaperModel::new(&fdi::scenario::Scenario::default_scenario()).unwrap();
+    // The reference was computed for exactly this model.
+    let den: Vec<f64> = serde_json::from_value(doc["den"].clone()).unwrap();
+    assert_eq!(
+        den, model.den,
+        "the reference's s denominator is not PaperModel's"
+    );
+    let a: Vec<Vec<f64>> = serde_json::from_value(doc["A"].clone()).unwrap();
+    for (i, row) in a.iter().enumerate() {
+        for (j, &v) in row.iter().enumerate() {
+            assert_eq!(v.to_bits(), model.a[(i, j)].to_bits(), "A[{i}][{j}]");
+        }
+    }
+    let rows = doc["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 20);
+    for r in rows {
+        let dt = r["dt"].as_f64().unwrap();
+        let scalar = r["scalar"].as_str().unwrap();
+        for (re, key) in [
+            (Realisation::Delta, "delta"),
+            (Realisation::Shift, "shift"),
+            (Realisation::Direct, "direct"),
+        ] {
+            let want = r[key].as_f64().unwrap();
+            let got = if scalar == "f64" {
+                fdi::wordlength::pole_error::<f64>(&model, dt, re).unwrap()
+            } else {
+                fdi::wordlength::pole_error::<f32>(&model, dt, re).unwrap()
+            };
+            assert!(
+                (got - want).abs() <= 1e-6 * want,
+                "T = {dt}, {key}, {scalar}: fdi {got:e}, mpmath {want:e}"
+            );
+        }
+    }
+    // The figure: rounding the exact z coefficients to f64 at 0.1 ms moves the poles 4.9e-11.
+    let z = fdi::wordlength::pole_error::<f64>(&model, 1e-4, Realisation::Direct).unwrap();
+    assert!((z - 4.9e-11).abs() < 0.05e-11, "{z:e}");
+}

@@ -6,15 +6,17 @@
 //!
 //! * **(a) coefficient sensitivity** — the `paper` plant's exact ZOH model (SPEC 1) is written in the
 //!   realisation's own coefficients, every coefficient is rounded to the scalar, and the continuous
-//!   poles behind the rounded coefficients are compared with the true ones (worst relative error,
-//!   [`fdi_delta::sensitivity::worst_relative_pole_error`]):
-//!   - `delta` → the δ-polynomial denominator A_δ(δ), poles p = ln(1 + T·δᵢ)/T;
-//!   - `shift` → the state-space transition matrix Φ = I + T·A_δ = e^{AT} of the plant's physical
-//!     realisation x = [Δz, Δz', Δi] (`Mlv::continuous`), rounded entry by entry; poles
-//!     p = ln(λᵢ)/T from the eigenvalues λᵢ of the rounded Φ (evaluated as the roots of the
-//!     characteristic polynomial of (Φ_rounded − I)/T, where Φ_rounded − I is exact in f64, then
-//!     log1p, so the evaluation adds no cancellation of its own);
-//!   - `direct` → the z-polynomial denominator A_z(z), poles p = ln(zᵢ)/T.
+//!   poles behind the rounded coefficients are compared with the exact ones (worst relative
+//!   error). This measures **rounding only**: the exact coefficients and the roots of the rounded
+//!   ones are computed in double-double ([`exact`]), so neither fdi's f64 discretisation nor f64
+//!   root finding enters (both would add up to 577× the f64 rounding error of the z polynomial at
+//!   0.1 ms):
+//!   - `delta` → the δ-polynomial denominator A_δ(δ) = Π(δ − (e^{pᵢT} − 1)/T), poles
+//!     p = ln(1 + T·δᵢ)/T;
+//!   - `shift` → the state-space transition matrix Φ = e^{AT} of the plant's physical realisation
+//!     x = [Δz, Δz', Δi] (`Mlv::continuous`), rounded entry by entry; poles p = ln(1 + T·λᵢ)/T
+//!     from the eigenvalues λᵢ of (Φ_rounded − I)/T, against the exact eigenvalues of A;
+//!   - `direct` → the z-polynomial denominator A_z(z) = Π(z − e^{pᵢT}), poles p = ln(zᵢ)/T.
 //! * **(b) estimation error** — one closed-loop record of the `paper` plant per T, simulated in f64
 //!   with the reference scenario's controller, PRBS excitation and 1 µm measurement noise
 //!   (fault-free), is fed to the `paper2` structure + RLS in each (realisation, scalar); the f64
@@ -64,18 +66,17 @@
 //! # Ok::<(), fdi::error::AppError>(())
 //! ```
 
+pub mod exact;
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Complex, DMatrix, Matrix3, SymmetricEigen, U3};
 
-use fdi_delta::sensitivity::{continuous_poles, worst_relative_pole_error};
-use fdi_delta::ss::charpoly;
+use fdi_delta::Domain;
+use fdi_delta::sensitivity::continuous_poles;
 use fdi_delta::structure::{P0Scaling, SecondOrder, SecondOrderConfig};
-use fdi_delta::tf::Tf;
-use fdi_delta::zoh::Zoh;
-use fdi_delta::{Domain, discretize_zoh};
 use fdi_estimators::{DeltaRls, ExpForgetting, RlsConfig, ShiftRls, shift_equivalent};
 use fdi_plants::{Mlv, MlvConfig};
 use fdi_traits::{Delta, DirectForm, Estimator, FdiError, Form, ModelStructure, PMat, Real, Shift};
@@ -470,37 +471,21 @@ impl PaperModel {
     }
 }
 
-fn round_tf<U: Real>(tf: &Tf<f64>) -> Vec<f64> {
-    tf.den().iter().map(|&x| U::lit(x).to_f64()).collect()
-}
-
 /// (a): the worst relative continuous-pole error of the `paper` model at `dt` after rounding the
-/// coefficients of realisation `r` to `U` (module docs: δ-polynomial, Φ of the physical state space,
-/// or z-polynomial).
+/// exact coefficients of realisation `r` to `U` (module docs: δ-polynomial, Φ of the physical
+/// state space, or z-polynomial). Rounding only: the exact coefficients and the roots of the
+/// rounded ones are computed in double-double ([`exact`]), so the f64 rows measure f64 rounding
+/// and not fdi's own f64 discretisation and root finding.
 pub fn pole_error<U: Real>(model: &PaperModel, dt: f64, r: Realisation) -> Result<f64, AppError> {
-    let poles = match r {
-        Realisation::Delta | Realisation::Direct => {
-            let d = discretize_zoh(&model.num, &model.den, dt)?;
-            let tf = if r == Realisation::Delta {
-                &d.delta
-            } else {
-                &d.z
-            };
-            continuous_poles(&round_tf::<U>(tf), tf.domain())?
+    Ok(match r {
+        Realisation::Delta => {
+            exact::polynomial_pole_error::<U>(&model.den, dt, exact::PolyForm::Delta)?
         }
-        Realisation::Shift => {
-            let zoh = Zoh::new(&model.a, &model.b, dt)?;
-            let n = model.a.nrows();
-            // (Φ_rounded − I)/T: the subtraction is exact in f64 (Sterbenz) for the diagonal.
-            let w = DMatrix::from_fn(n, n, |i, j| {
-                let phi = U::lit(zoh.phi[(i, j)]).to_f64();
-                let id = if i == j { 1.0 } else { 0.0 };
-                (phi - id) / dt
-            });
-            continuous_poles(&charpoly(&w)?, Domain::Delta { dt })?
+        Realisation::Direct => {
+            exact::polynomial_pole_error::<U>(&model.den, dt, exact::PolyForm::Z)?
         }
-    };
-    Ok(worst_relative_pole_error(&poles, &model.poles))
+        Realisation::Shift => exact::state_space_pole_error::<U>(&model.a, dt)?,
+    })
 }
 
 // ---------------------------------------------------------------------------------------------
