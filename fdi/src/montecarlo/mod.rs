@@ -465,41 +465,10 @@ pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, App
 
 /// Reads a study directory written by [`write`].
 pub fn read(dir: &Path) -> Result<Study, AppError> {
-    let sj = dir.join("shard.json");
-    let input = |p: &Path, m: String| AppError::Input {
-        file: p.display().to_string(),
-        message: m,
-    };
-    let text = std::fs::read_to_string(&sj).map_err(|e| input(&sj, format!("cannot read: {e}")))?;
-    let shard: ShardFile = serde_json::from_str(&text).map_err(|e| {
-        input(
-            &sj,
-            format!("not an fdi montecarlo shard of this version ({e})"),
-        )
-    })?;
-    if shard.format != SHARD_FORMAT || shard.schema_version != summary::STUDY_SCHEMA_VERSION {
-        return Err(input(
-            &sj,
-            format!(
-                "format `{}` version {} is not `{SHARD_FORMAT}` version {}",
-                shard.format,
-                shard.schema_version,
-                summary::STUDY_SCHEMA_VERSION
-            ),
-        ));
-    }
-    let hash = scenario_sha256(&shard.meta.scenario);
-    if hash != shard.meta.scenario_sha256 {
-        return Err(input(
-            &sj,
-            format!(
-                "`scenario_sha256` is {} but the scenario in the file hashes to {hash} (was shard.json edited?)",
-                shard.meta.scenario_sha256
-            ),
-        ));
-    }
+    let shard = read_shard_file(dir)?;
     let runs = dir.join("runs.csv");
-    let file = std::fs::File::open(&runs).map_err(|e| input(&runs, format!("cannot read: {e}")))?;
+    let file =
+        std::fs::File::open(&runs).map_err(|e| input_error(&runs, format!("cannot read: {e}")))?;
     let rows = rows::read_csv(
         std::io::BufReader::new(file),
         &shard.layout,
@@ -511,6 +480,48 @@ pub fn read(dir: &Path) -> Result<Study, AppError> {
         meta: shard.meta,
         shard: (shard.shard[0], shard.shard[1]),
     })
+}
+
+fn input_error(p: &Path, message: String) -> AppError {
+    AppError::Input {
+        file: p.display().to_string(),
+        message,
+    }
+}
+
+/// Reads and checks `dir/shard.json` (format, version, scenario hash); not the rows.
+fn read_shard_file(dir: &Path) -> Result<ShardFile, AppError> {
+    let sj = dir.join("shard.json");
+    let text =
+        std::fs::read_to_string(&sj).map_err(|e| input_error(&sj, format!("cannot read: {e}")))?;
+    let shard: ShardFile = serde_json::from_str(&text).map_err(|e| {
+        input_error(
+            &sj,
+            format!("not an fdi montecarlo shard of this version ({e})"),
+        )
+    })?;
+    if shard.format != SHARD_FORMAT || shard.schema_version != summary::STUDY_SCHEMA_VERSION {
+        return Err(input_error(
+            &sj,
+            format!(
+                "format `{}` version {} is not `{SHARD_FORMAT}` version {}",
+                shard.format,
+                shard.schema_version,
+                summary::STUDY_SCHEMA_VERSION
+            ),
+        ));
+    }
+    let hash = scenario_sha256(&shard.meta.scenario);
+    if hash != shard.meta.scenario_sha256 {
+        return Err(input_error(
+            &sj,
+            format!(
+                "`scenario_sha256` is {} but the scenario in the file hashes to {hash} (was shard.json edited?)",
+                shard.meta.scenario_sha256
+            ),
+        ));
+    }
+    Ok(shard)
 }
 
 /// The run indices shard `index` of `count` owns in a study of `runs` runs per kind and point,
@@ -575,7 +586,7 @@ fn scenario_diff(a: &serde_json::Value, b: &serde_json::Value, limit: usize) -> 
 /// What differs between the study of a shard (`a`) and that of the reference shard (`b`), each as
 /// `what: a's vs b's`. Empty when they are one study (the fdi version is compared only when
 /// `versions`; the calibrated thresholds only when nothing they follow from differs).
-fn differences(a: &Study, b: &Study, versions: bool) -> Vec<String> {
+fn differences(a: &ShardFile, b: &ShardFile, versions: bool) -> Vec<String> {
     let (x, y) = (&a.meta, &b.meta);
     let mut out = Vec::new();
     if x.scenario_sha256 != y.scenario_sha256 || x.scenario != y.scenario {
@@ -643,7 +654,31 @@ fn differences(a: &Study, b: &Study, versions: bool) -> Vec<String> {
 /// version; mixed versions only with `allow_mixed_versions`), all made with the same shard count
 /// N, each index once and none missing (a shard that owns no runs may be left out). The merged
 /// study is shard `[0, 1]`; with mixed versions its `fdi_version` lists them (`0.1.0, 0.2.0`).
+/// This holds the merged rows in memory; [`merge_rows`] streams them.
 pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppError> {
+    let mut rows = Vec::new();
+    let (shard, _) = merge_rows(dirs, allow_mixed_versions, |r| {
+        rows.push(r);
+        Ok(())
+    })?;
+    Ok(Study {
+        layout: shard.layout,
+        rows,
+        meta: shard.meta,
+        shard: (0, 1),
+    })
+}
+
+/// Checks the shards' `shard.json` files (one study, one shard count, each index once, none
+/// missing), then streams the rows of their `runs.csv` files in study order — a k-way merge of
+/// the per-shard files, which are sorted by (point, run, kind) — into `sink`, checking that every
+/// row belongs to its shard, that each file is sorted and that no run appears twice. Memory holds
+/// one row per shard. Returns the merged study's `shard.json` (shard `[0, 1]`) and the row count.
+pub fn merge_rows(
+    dirs: &[PathBuf],
+    allow_mixed_versions: bool,
+    mut sink: impl FnMut(RunRow) -> Result<(), AppError>,
+) -> Result<(ShardFile, u64), AppError> {
     let all = || {
         dirs.iter()
             .map(|d| d.display().to_string())
@@ -657,9 +692,9 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     if dirs.is_empty() {
         return Err(AppError::Usage("merge needs at least one directory".into()));
     }
-    let shards: Vec<(&Path, Study)> = dirs
+    let shards: Vec<(&Path, ShardFile)> = dirs
         .iter()
-        .map(|d| read(d).map(|s| (d.as_path(), s)))
+        .map(|d| read_shard_file(d).map(|s| (d.as_path(), s)))
         .collect::<Result<_, _>>()?;
     let (first, reference) = &shards[0];
     // One study.
@@ -690,9 +725,9 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     // One shard count: the most common one (the first shard's on a tie).
     let mut counts: Vec<(u64, usize)> = Vec::new();
     for (_, s) in &shards {
-        match counts.iter_mut().find(|(n, _)| *n == s.shard.1) {
+        match counts.iter_mut().find(|(n, _)| *n == s.shard[1]) {
             Some((_, k)) => *k += 1,
-            None => counts.push((s.shard.1, 1)),
+            None => counts.push((s.shard[1], 1)),
         }
     }
     let n = counts
@@ -700,12 +735,12 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
         .fold(counts[0], |best, &c| if c.1 > best.1 { c } else { best })
         .0;
     for (d, s) in &shards {
-        if s.shard.1 != n {
+        if s.shard[1] != n {
             return Err(bad(
                 d,
                 format!(
                     "made with --shard {}/{}, the others with /{n}",
-                    s.shard.0, s.shard.1
+                    s.shard[0], s.shard[1]
                 ),
             ));
         }
@@ -715,7 +750,7 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     let points = reference.meta.point_values.len();
     let mut seen: BTreeMap<u64, &Path> = BTreeMap::new();
     for (d, s) in &shards {
-        let i = s.shard.0;
+        let i = s.shard[0];
         if let Some(other) = seen.insert(i, d) {
             return Err(bad(
                 d,
@@ -723,26 +758,6 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
                     "duplicate shard: this is shard {i} of {n} ({}), and so is {}",
                     run_list(i, n, runs),
                     other.display()
-                ),
-            ));
-        }
-        if let Some(r) = s.rows.iter().find(|r| r.run % n != i || r.run >= runs) {
-            return Err(bad(
-                d,
-                format!(
-                    "runs.csv holds run {}, which is not in shard {i} of {n}",
-                    r.run
-                ),
-            ));
-        }
-        let owned = (i..runs).step_by(n as usize).count();
-        if s.rows.len() != 2 * points * owned {
-            return Err(bad(
-                d,
-                format!(
-                    "runs.csv holds {} rows, shard {i} of {n} has {} (2 kinds × {points} points × {owned} runs)",
-                    s.rows.len(),
-                    2 * points * owned
                 ),
             ));
         }
@@ -757,44 +772,124 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
             message: missing.join("; "),
         });
     }
+    // Stream the rows: a k-way merge by (point, run, kind).
+    let files: Vec<PathBuf> = shards.iter().map(|(d, _)| d.join("runs.csv")).collect();
+    let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+    let mut readers = Vec::with_capacity(shards.len());
+    for (k, (_, s)) in shards.iter().enumerate() {
+        let f = std::fs::File::open(&files[k])
+            .map_err(|e| input_error(&files[k], format!("cannot read: {e}")))?;
+        readers.push(rows::RowReader::new(
+            std::io::BufReader::new(f),
+            &s.layout,
+            &names[k],
+        )?);
+    }
+    type Key = (usize, u64, RunKind);
+    let mut heads: Vec<Option<(u64, RunRow)>> = Vec::with_capacity(readers.len());
+    let mut heap: std::collections::BinaryHeap<std::cmp::Reverse<(Key, usize)>> =
+        std::collections::BinaryHeap::new();
+    let mut counts = vec![0u64; readers.len()];
+    let mut last: Vec<Option<Key>> = vec![None; readers.len()];
+    // Reads shard k's next row, checks it belongs there and is in order, and queues it.
+    let mut advance = |k: usize,
+                       readers: &mut Vec<
+        rows::RowReader<'_, std::io::BufReader<std::fs::File>>,
+    >,
+                       heads: &mut Vec<Option<(u64, RunRow)>>,
+                       heap: &mut std::collections::BinaryHeap<std::cmp::Reverse<(Key, usize)>>|
+     -> Result<(), AppError> {
+        let next = readers[k].next_row()?;
+        if let Some((line, r)) = &next {
+            let i = shards[k].1.shard[0];
+            let at = |m: String| AppError::Input {
+                file: names[k].clone(),
+                message: format!("line {line}: {m}"),
+            };
+            if r.run % n != i || r.run >= runs {
+                return Err(at(format!(
+                    "run {} is not in shard {i} of {n} (runs 0..{runs})",
+                    r.run
+                )));
+            }
+            if r.point >= points {
+                return Err(at(format!(
+                    "point {} is not a point of this study (it has {points})",
+                    r.point
+                )));
+            }
+            if last[k].is_some_and(|l| l >= r.key()) {
+                return Err(at(format!(
+                    "run {} ({}) of point {} is out of order or repeated (rows are written sorted by point, run, kind)",
+                    r.run,
+                    r.kind.name(),
+                    r.point
+                )));
+            }
+            last[k] = Some(r.key());
+            counts[k] += 1;
+            heap.push(std::cmp::Reverse((r.key(), k)));
+        }
+        heads[k] = next;
+        Ok(())
+    };
+    for k in 0..readers.len() {
+        heads.push(None);
+        advance(k, &mut readers, &mut heads, &mut heap)?;
+    }
+    let mut previous: Option<Key> = None;
+    let mut total = 0u64;
+    while let Some(std::cmp::Reverse((key, k))) = heap.pop() {
+        let Some((_, row)) = heads[k].take() else {
+            return Err(AppError::Internal("merge: a queued row is gone".into()));
+        };
+        if previous == Some(key) {
+            return Err(AppError::Input {
+                file: all(),
+                message: format!(
+                    "run {} ({}) of point {} appears twice",
+                    row.run,
+                    row.kind.name(),
+                    row.point
+                ),
+            });
+        }
+        previous = Some(key);
+        total += 1;
+        sink(row)?;
+        advance(k, &mut readers, &mut heads, &mut heap)?;
+    }
+    drop(advance);
+    for (k, (d, s)) in shards.iter().enumerate() {
+        let i = s.shard[0];
+        let owned = (i..runs).step_by(n as usize).count() as u64;
+        let want = 2 * points as u64 * owned;
+        if counts[k] != want {
+            return Err(bad(
+                d,
+                format!(
+                    "runs.csv holds {} rows, shard {i} of {n} has {want} (2 kinds × {points} points × {owned} runs)",
+                    counts[k]
+                ),
+            ));
+        }
+    }
+    let expected = 2 * runs * points as u64;
+    if total != expected {
+        return Err(AppError::Internal(format!(
+            "merged {total} runs, the study has {expected}"
+        )));
+    }
     let mut versions: Vec<&str> = shards
         .iter()
         .map(|(_, s)| s.meta.fdi_version.as_str())
         .collect();
     versions.sort_unstable();
     versions.dedup();
-    let version = versions.join(", ");
-    let mut shards = shards.into_iter();
-    let Some((_, mut study)) = shards.next() else {
-        return Err(AppError::Usage("merge needs at least one directory".into()));
-    };
-    for (_, s) in shards {
-        study.rows.extend(s.rows);
-    }
-    study.meta.fdi_version = version;
-    study.rows.sort_by_key(|r| r.key());
-    for w in study.rows.windows(2) {
-        if w[0].key() == w[1].key() {
-            return Err(AppError::Input {
-                file: all(),
-                message: format!(
-                    "run {} ({}) of point {} appears twice",
-                    w[0].run,
-                    w[0].kind.name(),
-                    w[0].point
-                ),
-            });
-        }
-    }
-    let expected = 2 * runs as usize * points;
-    if study.rows.len() != expected {
-        return Err(AppError::Internal(format!(
-            "merged {} runs, the study has {expected}",
-            study.rows.len()
-        )));
-    }
-    study.shard = (0, 1);
-    Ok(study)
+    let mut merged = reference.clone();
+    merged.meta.fdi_version = versions.join(", ");
+    merged.shard = [0, 1];
+    Ok((merged, total))
 }
 
 #[cfg(test)]

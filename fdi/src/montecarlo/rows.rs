@@ -129,22 +129,34 @@ fn float(v: f64) -> String {
     format!("{v}")
 }
 
-/// Writes `runs.csv`: the header, then one row per run with the sweep values of its point.
-pub fn write_csv<W: Write>(
-    out: W,
-    layout: &Layout,
-    point_values: &[Vec<f64>],
-    rows: &[RunRow],
-) -> Result<W, csv::Error> {
-    let mut w = csv::WriterBuilder::new().from_writer(out);
-    w.write_record(layout.header())?;
-    let mut rec: Vec<String> = Vec::with_capacity(layout.width());
-    for r in rows {
+/// Writes `runs.csv` row by row: the header on creation, then one row per run with the sweep values
+/// of its point (what [`write_csv`] writes, without holding the rows).
+pub struct RowWriter<'a, W: Write> {
+    w: csv::Writer<W>,
+    point_values: &'a [Vec<f64>],
+    rec: Vec<String>,
+}
+
+impl<'a, W: Write> RowWriter<'a, W> {
+    /// Starts `runs.csv` on `out` (writes the header).
+    pub fn new(out: W, layout: &Layout, point_values: &'a [Vec<f64>]) -> Result<Self, csv::Error> {
+        let mut w = csv::WriterBuilder::new().from_writer(out);
+        w.write_record(layout.header())?;
+        Ok(RowWriter {
+            w,
+            point_values,
+            rec: Vec::with_capacity(layout.width()),
+        })
+    }
+
+    /// Writes one row.
+    pub fn write(&mut self, r: &RunRow) -> Result<(), csv::Error> {
+        let rec = &mut self.rec;
         rec.clear();
         rec.push(r.point.to_string());
         rec.push(r.run.to_string());
         rec.push(r.kind.name().to_string());
-        if let Some(v) = point_values.get(r.point) {
+        if let Some(v) = self.point_values.get(r.point) {
             rec.extend(v.iter().map(|x| float(*x)));
         }
         for t in &r.tests {
@@ -171,99 +183,171 @@ pub fn write_csv<W: Write>(
         for v in r.physical_ratio() {
             rec.push(float(v));
         }
-        w.write_record(&rec)?;
+        self.w.write_record(&*rec)
     }
-    w.into_inner().map_err(|e| e.into_error().into())
+
+    /// Flushes and returns the output.
+    pub fn finish(self) -> Result<W, csv::Error> {
+        self.w.into_inner().map_err(|e| e.into_error().into())
+    }
+}
+
+/// Writes `runs.csv`: the header, then one row per run with the sweep values of its point.
+pub fn write_csv<W: Write>(
+    out: W,
+    layout: &Layout,
+    point_values: &[Vec<f64>],
+    rows: &[RunRow],
+) -> Result<W, csv::Error> {
+    let mut w = RowWriter::new(out, layout, point_values)?;
+    for r in rows {
+        w.write(r)?;
+    }
+    w.finish()
+}
+
+/// Reads `runs.csv` written by [`write_csv`] row by row, checking the header against `layout`
+/// first; every problem names the file and the line. Holds one record at a time.
+pub struct RowReader<'a, R: Read> {
+    rd: csv::Reader<R>,
+    layout: &'a Layout,
+    header: Vec<String>,
+    file: String,
+    rec: csv::StringRecord,
+}
+
+impl<'a, R: Read> RowReader<'a, R> {
+    /// Opens `input` (named `file` in messages) and checks its header.
+    pub fn new(input: R, layout: &'a Layout, file: &str) -> Result<Self, AppError> {
+        let mut rd = csv::ReaderBuilder::new().from_reader(input);
+        let header: Vec<String> = rd
+            .headers()
+            .map_err(|e| bad(file, 1, e.to_string()))?
+            .iter()
+            .map(String::from)
+            .collect();
+        if header != layout.header() {
+            return Err(bad(
+                file,
+                1,
+                "the columns are not those of this study (shard.json and runs.csv disagree)".into(),
+            ));
+        }
+        Ok(RowReader {
+            rd,
+            layout,
+            header,
+            file: file.into(),
+            rec: csv::StringRecord::new(),
+        })
+    }
+
+    /// The next row and its line, `None` at the end.
+    pub fn next_row(&mut self) -> Result<Option<(u64, RunRow)>, AppError> {
+        let more = self.rd.read_record(&mut self.rec).map_err(|e| {
+            let line = e.position().map(|p| p.line()).unwrap_or(0);
+            bad(&self.file, line, e.to_string())
+        })?;
+        if !more {
+            return Ok(None);
+        }
+        let line = self.rec.position().map(|p| p.line()).unwrap_or(0);
+        parse_row(&self.rec, self.layout, &self.header, &self.file, line).map(|r| Some((line, r)))
+    }
+}
+
+fn bad(file: &str, line: u64, m: String) -> AppError {
+    AppError::Input {
+        file: file.into(),
+        message: format!("line {line}: {m}"),
+    }
+}
+
+fn parse_row(
+    rec: &csv::StringRecord,
+    layout: &Layout,
+    header: &[String],
+    file: &str,
+    line: u64,
+) -> Result<RunRow, AppError> {
+    let cell = |i: usize| rec.get(i).unwrap_or("");
+    let num = |i: usize| -> Result<f64, AppError> {
+        cell(i).parse::<f64>().map_err(|_| {
+            bad(
+                file,
+                line,
+                format!("column `{}`: `{}` is not a number", header[i], cell(i)),
+            )
+        })
+    };
+    let int = |i: usize| -> Result<u64, AppError> {
+        cell(i).parse::<u64>().map_err(|_| {
+            bad(
+                file,
+                line,
+                format!("column `{}`: `{}` is not a count", header[i], cell(i)),
+            )
+        })
+    };
+    let point = int(0)? as usize;
+    let run = int(1)?;
+    let kind = match cell(2) {
+        "fault" => RunKind::Fault,
+        "null" => RunKind::Null,
+        k => {
+            return Err(bad(
+                file,
+                line,
+                format!("kind `{k}` is neither fault nor null"),
+            ));
+        }
+    };
+    let mut i = 3 + layout.keys.len();
+    let mut tests = Vec::with_capacity(layout.tests.len());
+    for _ in &layout.tests {
+        tests.push(TestRow {
+            first_alarm_s: num(i)?,
+            false_alarms: int(i + 1)?,
+            samples: int(i + 2)?,
+            max_score: num(i + 3)?,
+            first_alarm_s_cal: num(i + 4)?,
+            false_alarms_cal: if cell(i + 5) == "NaN" {
+                None
+            } else {
+                Some(int(i + 5)?)
+            },
+        });
+        i += 6;
+    }
+    let mut take = |n: usize| -> Result<Vec<f64>, AppError> {
+        let v = (i..i + n).map(&num).collect::<Result<Vec<_>, _>>()?;
+        i += n;
+        Ok(v)
+    };
+    let (nm, np) = (layout.model.len(), layout.physical.len());
+    let model_before = take(nm)?;
+    let model_after = take(nm)?;
+    let physical_before = take(np)?;
+    let physical_after = take(np)?;
+    Ok(RunRow {
+        point,
+        run,
+        kind,
+        tests,
+        model_before,
+        model_after,
+        physical_before,
+        physical_after,
+    })
 }
 
 /// Reads `runs.csv` written by [`write_csv`] with the expected `layout`; every problem names the
 /// file and the line.
 pub fn read_csv<R: Read>(input: R, layout: &Layout, file: &str) -> Result<Vec<RunRow>, AppError> {
-    let bad = |line: u64, m: String| AppError::Input {
-        file: file.into(),
-        message: format!("line {line}: {m}"),
-    };
-    let mut rd = csv::ReaderBuilder::new().from_reader(input);
-    let header: Vec<String> = rd
-        .headers()
-        .map_err(|e| bad(1, e.to_string()))?
-        .iter()
-        .map(String::from)
-        .collect();
-    if header != layout.header() {
-        return Err(bad(
-            1,
-            "the columns are not those of this study (shard.json and runs.csv disagree)".into(),
-        ));
-    }
+    let mut rd = RowReader::new(input, layout, file)?;
     let mut rows = Vec::new();
-    for rec in rd.records() {
-        let rec = rec.map_err(|e| {
-            let line = e.position().map(|p| p.line()).unwrap_or(0);
-            bad(line, e.to_string())
-        })?;
-        let line = rec.position().map(|p| p.line()).unwrap_or(0);
-        let cell = |i: usize| rec.get(i).unwrap_or("");
-        let num = |i: usize| -> Result<f64, AppError> {
-            cell(i).parse::<f64>().map_err(|_| {
-                bad(
-                    line,
-                    format!("column `{}`: `{}` is not a number", header[i], cell(i)),
-                )
-            })
-        };
-        let int = |i: usize| -> Result<u64, AppError> {
-            cell(i).parse::<u64>().map_err(|_| {
-                bad(
-                    line,
-                    format!("column `{}`: `{}` is not a count", header[i], cell(i)),
-                )
-            })
-        };
-        let point = int(0)? as usize;
-        let run = int(1)?;
-        let kind = match cell(2) {
-            "fault" => RunKind::Fault,
-            "null" => RunKind::Null,
-            k => return Err(bad(line, format!("kind `{k}` is neither fault nor null"))),
-        };
-        let mut i = 3 + layout.keys.len();
-        let mut tests = Vec::with_capacity(layout.tests.len());
-        for _ in &layout.tests {
-            tests.push(TestRow {
-                first_alarm_s: num(i)?,
-                false_alarms: int(i + 1)?,
-                samples: int(i + 2)?,
-                max_score: num(i + 3)?,
-                first_alarm_s_cal: num(i + 4)?,
-                false_alarms_cal: if cell(i + 5) == "NaN" {
-                    None
-                } else {
-                    Some(int(i + 5)?)
-                },
-            });
-            i += 6;
-        }
-        let mut take = |n: usize| -> Result<Vec<f64>, AppError> {
-            let v = (i..i + n).map(&num).collect::<Result<Vec<_>, _>>()?;
-            i += n;
-            Ok(v)
-        };
-        let (nm, np) = (layout.model.len(), layout.physical.len());
-        let model_before = take(nm)?;
-        let model_after = take(nm)?;
-        let physical_before = take(np)?;
-        let physical_after = take(np)?;
-        rows.push(RunRow {
-            point,
-            run,
-            kind,
-            tests,
-            model_before,
-            model_after,
-            physical_before,
-            physical_after,
-        });
+    while let Some((_, r)) = rd.next_row()? {
+        rows.push(r);
     }
     Ok(rows)
 }
