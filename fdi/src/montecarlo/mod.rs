@@ -859,7 +859,6 @@ pub fn merge_rows(
         sink(row)?;
         advance(k, &mut readers, &mut heads, &mut heap)?;
     }
-    drop(advance);
     for (k, (d, s)) in shards.iter().enumerate() {
         let i = s.shard[0];
         let owned = (i..runs).step_by(n as usize).count() as u64;
