@@ -58,10 +58,26 @@ pub fn roc_points(fault: &[f64], null: &[f64]) -> Vec<(f64, f64)> {
         .collect();
     cs.sort_by(f64::total_cmp);
     cs.dedup();
-    let mut pts = vec![(1.0, 1.0)];
+    // O((m + n) log(m + n)): the scores sorted once (NaN never exceeds a threshold and is left
+    // out; ±∞ stay), then one sweep counting the scores ≤ c as c rises.
+    let sorted = |v: &[f64]| {
+        let mut s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+        s.sort_by(f64::total_cmp);
+        s
+    };
+    let (ns, fs) = (sorted(null), sorted(fault));
+    let (mut i, mut j) = (0usize, 0usize);
+    let mut pts = Vec::with_capacity(cs.len() + 2);
+    pts.push((1.0, 1.0));
     for c in cs {
-        let pf = null.iter().filter(|&&s| s > c).count() as f64 / null.len() as f64;
-        let pd = fault.iter().filter(|&&s| s > c).count() as f64 / fault.len() as f64;
+        while i < ns.len() && ns[i] <= c {
+            i += 1;
+        }
+        while j < fs.len() && fs[j] <= c {
+            j += 1;
+        }
+        let pf = (ns.len() - i) as f64 / null.len() as f64;
+        let pd = (fs.len() - j) as f64 / fault.len() as f64;
         pts.push((pf, pd));
     }
     pts.push((0.0, 0.0));
@@ -162,5 +178,54 @@ mod tests {
                 .interval
                 .is_none()
         );
+    }
+
+    /// The definition, by brute force: for each distinct finite score c, the fractions of scores
+    /// strictly above c.
+    fn roc_by_definition(fault: &[f64], null: &[f64]) -> Vec<(f64, f64)> {
+        if fault.is_empty() || null.is_empty() {
+            return Vec::new();
+        }
+        let mut cs: Vec<f64> = fault
+            .iter()
+            .chain(null)
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect();
+        cs.sort_by(f64::total_cmp);
+        cs.dedup();
+        let above =
+            |v: &[f64], c: f64| v.iter().filter(|&&s| s > c).count() as f64 / v.len() as f64;
+        let mut pts = vec![(1.0, 1.0)];
+        pts.extend(cs.into_iter().map(|c| (above(null, c), above(fault, c))));
+        pts.push((0.0, 0.0));
+        pts
+    }
+
+    fn score() -> impl proptest::strategy::Strategy<Value = f64> {
+        use proptest::prelude::*;
+        prop_oneof![
+            8 => (-5i32..5).prop_map(|k| k as f64 * 0.5), // ties
+            4 => -10.0..10.0f64,
+            1 => Just(f64::NAN),
+            1 => Just(f64::INFINITY),
+            1 => Just(f64::NEG_INFINITY),
+        ]
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn roc_sweep_equals_the_definition(
+            fault in proptest::collection::vec(score(), 0..40),
+            null in proptest::collection::vec(score(), 0..40),
+        ) {
+            let got = roc_points(&fault, &null);
+            let want = roc_by_definition(&fault, &null);
+            proptest::prop_assert_eq!(got.len(), want.len());
+            for (g, w) in got.iter().zip(&want) {
+                proptest::prop_assert_eq!(g.0.to_bits(), w.0.to_bits());
+                proptest::prop_assert_eq!(g.1.to_bits(), w.1.to_bits());
+            }
+        }
     }
 }

@@ -16,6 +16,7 @@
 //! (fault), so the ROC (detection rate vs per-run false-alarm probability as the threshold on the
 //! score moves) comes from the rows alone.
 
+pub mod columns;
 pub mod figures;
 pub mod rows;
 pub mod summary;
