@@ -2,6 +2,9 @@
 //! statistic against its acceptance region, ROC points from per-run scores, and the per-sample
 //! false-alarm rate over runs with an interval that treats each run as one batch.
 //!
+//! The area under the ROC ([`auc_delong`], with DeLong's variance) and how well a number of
+//! calibration runs resolves a tail probability ([`quantile_resolution`]) live here too.
+//!
 //! These are the one implementation the application's Monte Carlo studies use (the rows of
 //! `runs.csv` hold each run's largest score and its alarm counts).
 //!
@@ -66,6 +69,145 @@ pub fn roc_points(fault: &[f64], null: &[f64]) -> Vec<(f64, f64)> {
     }
     pts.push((0.0, 0.0));
     pts
+}
+
+/// The area under the ROC of per-run scores with its DeLong variance and a confidence interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Auc {
+    /// Â = P(F > N) + ½·P(F = N) over all (fault, null) pairs: the Mann–Whitney statistic over
+    /// m·n, equal to the trapezoidal area under [`roc_points`].
+    pub auc: f64,
+    /// DeLong's variance estimate S₁₀/m + S₀₁/n.
+    pub variance: f64,
+    /// Â ± z·√variance, clipped to [0, 1] (degenerate at Â = 0 or 1, where the variance is 0).
+    pub interval: Interval,
+    /// Fault runs m.
+    pub fault_runs: u64,
+    /// Null runs n.
+    pub null_runs: u64,
+}
+
+/// The per-run score used for ordering: NaN (no finite statistic in the run) counts as the
+/// lowest score, as in [`roc_points`], where it never exceeds a threshold.
+fn ordered(x: f64) -> f64 {
+    if x.is_nan() { f64::NEG_INFINITY } else { x }
+}
+
+/// Σ over `sorted` of ψ(x, y) = 1 (y < x), ½ (y = x), 0 (y > x).
+fn psi_sum(sorted: &[f64], x: f64) -> f64 {
+    let below = sorted.partition_point(|&y| y < x);
+    let not_above = sorted.partition_point(|&y| y <= x);
+    below as f64 + 0.5 * (not_above - below) as f64
+}
+
+/// The AUC of per-run scores `fault` (m runs) against `null` (n runs) with DeLong, DeLong and
+/// Clarke-Pearson's (1988) variance: with the structural components V₁₀(Xᵢ) = (1/n)Σⱼψ(Xᵢ, Yⱼ)
+/// and V₀₁(Yⱼ) = (1/m)Σᵢψ(Xᵢ, Yⱼ), Var(Â) = S₁₀/m + S₀₁/n (S the sample variances, m − 1 and
+/// n − 1 denominators); the interval is Â ± z_{½+c/2}·√Var clipped to [0, 1] (pROC's DeLong
+/// interval). Ties count ½. `None` with fewer than two runs of either kind.
+///
+/// ```
+/// use fdi_tests::scoring::auc_delong;
+/// // Pairs (3, 1), (3, 0.2), (0.5, 0.2) are ordered, (0.5, 1) is not: Â = 3/4.
+/// let a = auc_delong(&[3.0, 0.5], &[1.0, 0.2], 0.95).unwrap().unwrap();
+/// assert_eq!(a.auc, 0.75);
+/// ```
+pub fn auc_delong(fault: &[f64], null: &[f64], confidence: f64) -> Result<Option<Auc>, FdiError> {
+    if !(confidence > 0.0 && confidence < 1.0) {
+        return Err(FdiError::invalid(
+            "confidence",
+            format!("must lie in (0, 1), got {confidence}"),
+        ));
+    }
+    let (m, n) = (fault.len(), null.len());
+    if m < 2 || n < 2 {
+        return Ok(None);
+    }
+    let mut xs: Vec<f64> = fault.iter().map(|&x| ordered(x)).collect();
+    let mut ys: Vec<f64> = null.iter().map(|&y| ordered(y)).collect();
+    xs.sort_by(f64::total_cmp);
+    ys.sort_by(f64::total_cmp);
+    let v10: Vec<f64> = xs.iter().map(|&x| psi_sum(&ys, x) / n as f64).collect();
+    // ψ(x, y) seen from y: 1 for x > y, ½ for x = y: m − Σ over x of ψ(y, x).
+    let v01: Vec<f64> = ys
+        .iter()
+        .map(|&y| (m as f64 - psi_sum(&xs, y)) / m as f64)
+        .collect();
+    let auc = v10.iter().sum::<f64>() / m as f64;
+    let var = |v: &[f64]| {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>() / (v.len() as f64 - 1.0)
+    };
+    let variance = var(&v10) / m as f64 + var(&v01) / n as f64;
+    let z = crate::quantiles::normal(0.5 + 0.5 * confidence)?;
+    let half = z * variance.sqrt();
+    Ok(Some(Auc {
+        auc,
+        variance,
+        interval: Interval {
+            low: (auc - half).max(0.0),
+            high: (auc + half).min(1.0),
+        },
+        fault_runs: m as u64,
+        null_runs: n as u64,
+    }))
+}
+
+/// How well an empirical tail quantile from `n` independent values resolves a tail probability
+/// `b` (what a calibration of a per-run target b from n fault-free runs achieves).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuantileResolution {
+    /// Values expected beyond the threshold, n·b (about 1: the threshold is the largest value).
+    pub expected_beyond: f64,
+    /// Relative standard deviation of the tail probability the threshold achieves,
+    /// √((1 − b)/(b·(n + 2))).
+    pub relative_sd: f64,
+    /// Values needed for the requested relative standard deviation r: ⌈(1 − b)/(b·r²)⌉ − 2
+    /// (at least 1).
+    pub needed: u64,
+}
+
+/// The resolution of a tail probability `b` ∈ (0, 1) by an empirical quantile of `n` i.i.d.
+/// values, and the count needed for a relative standard deviation `relative_precision` > 0.
+///
+/// The threshold with k of the n values above it is the (n − k)-th order statistic; the probability
+/// beyond it is Beta(k + 1, n − k) distributed (the order statistics of U(0, 1)), with mean
+/// m = (k + 1)/(n + 1) and variance m(1 − m)/(n + 2). At m ≈ b its relative standard deviation is
+/// √((1 − b)/(b·(n + 2))); solving for n at r gives the count needed.
+///
+/// ```
+/// use fdi_tests::scoring::quantile_resolution;
+/// // A per-run target of 0.1 from 10 runs: one run expected above, ±87 %; ±20 % needs 223 runs.
+/// let r = quantile_resolution(10, 0.1, 0.2).unwrap();
+/// assert!((r.expected_beyond - 1.0).abs() < 1e-12);
+/// assert!((r.relative_sd - 0.75f64.sqrt()).abs() < 1e-12);
+/// assert_eq!(r.needed, 223);
+/// ```
+pub fn quantile_resolution(
+    n: u64,
+    b: f64,
+    relative_precision: f64,
+) -> Result<QuantileResolution, FdiError> {
+    if !(b > 0.0 && b < 1.0) {
+        return Err(FdiError::invalid(
+            "target",
+            format!("tail probability must lie in (0, 1), got {b}"),
+        ));
+    }
+    if !(relative_precision.is_finite() && relative_precision > 0.0) {
+        return Err(FdiError::invalid(
+            "relative_precision",
+            format!("must be finite and > 0, got {relative_precision}"),
+        ));
+    }
+    let nf = n as f64;
+    // Rounding guard: an exact integer quotient must not round up to the next count.
+    let need = ((1.0 - b) / (b * relative_precision * relative_precision) - 1e-9).ceil() - 2.0;
+    Ok(QuantileResolution {
+        expected_beyond: nf * b,
+        relative_sd: ((1.0 - b) / (b * (nf + 2.0))).sqrt(),
+        needed: if need >= 1.0 { need as u64 } else { 1 },
+    })
 }
 
 /// A per-sample rate pooled over runs.
@@ -144,6 +286,89 @@ mod tests {
         assert_eq!(r.last(), Some(&(0.0, 0.0)));
         // c = 1.0: null scores > 1: none; fault scores > 1: one of two.
         assert!(r.contains(&(0.0, 0.5)));
+    }
+
+    /// splitmix64 → uniform (0, 1) → Box–Muller: a small, fixed generator for synthetic scores.
+    fn normals(seed: u64, n: usize, mean: f64) -> Vec<f64> {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| {
+                let (u, v) = (next(), next());
+                mean + (-2.0 * u.ln()).sqrt() * (2.0 * core::f64::consts::PI * v).cos()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn auc_and_delong_variance_by_hand() {
+        // fault [3, 0.5], null [1, 0.2]: V10 = [1, 1/2], V01 = [1/2, 1] (y = 1 is below 3 only),
+        // Â = 3/4, S10 = S01 = 1/8, Var = 1/16 + 1/16 = 1/8.
+        let a = auc_delong(&[3.0, 0.5], &[1.0, 0.2], 0.95).unwrap().unwrap();
+        assert_eq!(a.auc, 0.75);
+        assert!((a.variance - 0.125).abs() < 1e-15);
+        // z_0.975 = 1.959963984540054 (scipy 1.17.1 norm.ppf(0.975)).
+        assert!((a.interval.low - (0.75 - 1.959963984540054 * 0.125f64.sqrt()).max(0.0)).abs() < 1e-12);
+        assert_eq!(a.interval.high, 1.0);
+        // A tie counts one half: fault [1, 1], null [1, 0]: pairs ½, 1, ½, 1 → 3/4.
+        assert_eq!(auc_delong(&[1.0, 1.0], &[1.0, 0.0], 0.95).unwrap().unwrap().auc, 0.75);
+        // Perfect separation, too few runs, NaN as the lowest score.
+        assert_eq!(auc_delong(&[5.0, 6.0], &[1.0, 2.0], 0.95).unwrap().unwrap().auc, 1.0);
+        assert!(auc_delong(&[5.0], &[1.0, 2.0], 0.95).unwrap().is_none());
+        assert_eq!(auc_delong(&[f64::NAN, 3.0], &[1.0, 2.0], 0.95).unwrap().unwrap().auc, 0.5);
+        assert!(auc_delong(&[1.0, 2.0], &[1.0, 2.0], 1.0).is_err());
+    }
+
+    #[test]
+    fn auc_is_the_trapezoidal_area_under_the_roc() {
+        let f = normals(3, 40, 0.7);
+        let n = normals(4, 30, 0.0);
+        let r = roc_points(&f, &n);
+        let area: f64 = r.windows(2).map(|w| (w[0].0 - w[1].0) * 0.5 * (w[0].1 + w[1].1)).sum();
+        let a = auc_delong(&f, &n, 0.95).unwrap().unwrap();
+        assert!((a.auc - area).abs() < 1e-12, "{} vs {area}", a.auc);
+    }
+
+    #[test]
+    fn auc_of_two_normals_is_phi_of_d_over_root_two() {
+        // N(1, 1) against N(0, 1): AUC = Φ(1/√2) = 0.7602499389065233 (scipy 1.17.1 norm.cdf).
+        let a = auc_delong(&normals(1, 400, 1.0), &normals(2, 400, 0.0), 0.95)
+            .unwrap()
+            .unwrap();
+        assert!(a.interval.contains(0.7602499389065233), "{a:?}");
+        assert!(a.interval.high - a.interval.low < 0.1, "{a:?}");
+        // Identical distributions: AUC ≈ ½, and DeLong's variance ≈ the exact null variance of the
+        // Mann–Whitney statistic over mn, (m + n + 1)/(12mn) (continuous scores).
+        let (m, n) = (300usize, 200usize);
+        let b = auc_delong(&normals(5, m, 0.0), &normals(6, n, 0.0), 0.95)
+            .unwrap()
+            .unwrap();
+        assert!(b.interval.contains(0.5), "{b:?}");
+        assert!((b.auc - 0.5).abs() < 0.07, "{b:?}");
+        let exact = (m + n + 1) as f64 / (12.0 * m as f64 * n as f64);
+        assert!((b.variance / exact - 1.0).abs() < 0.25, "{} vs {exact}", b.variance);
+    }
+
+    #[test]
+    fn quantile_resolution_by_hand() {
+        // b = 0.1, n = 10: n·b = 1, rel. sd √(0.9/(0.1·12)) = √0.75; r = 0.2: 0.9/0.004 − 2 = 223.
+        let r = quantile_resolution(10, 0.1, 0.2).unwrap();
+        assert_eq!(r.needed, 223);
+        assert!((r.relative_sd - 0.75f64.sqrt()).abs() < 1e-12);
+        // 223 values reach the precision, 222 do not.
+        assert!(quantile_resolution(223, 0.1, 0.2).unwrap().relative_sd <= 0.2 + 1e-12);
+        assert!(quantile_resolution(222, 0.1, 0.2).unwrap().relative_sd > 0.2);
+        // b = 0.5, r = 0.5: 0.5/(0.5·0.25) − 2 = 2.
+        assert_eq!(quantile_resolution(1, 0.5, 0.5).unwrap().needed, 2);
+        assert!(quantile_resolution(10, 1.0, 0.2).is_err());
+        assert!(quantile_resolution(10, 0.1, 0.0).is_err());
     }
 
     #[test]

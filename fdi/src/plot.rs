@@ -1,9 +1,22 @@
-//! Figures (PNG via plotters). Text uses DejaVu Sans embedded by the `dejavu` crate, so no system
-//! fonts are needed.
+//! Figures (PNG or SVG via plotters). Text uses DejaVu Sans embedded by the `dejavu` crate, so no
+//! system fonts are needed for PNG; SVG names the font family and leaves the glyphs to the viewer.
+//!
+//! Conventions every figure follows:
+//! * colours from the Okabe–Ito palette (distinguishable with the common colour-vision
+//!   deficiencies), heat maps in viridis;
+//! * rates and probabilities ([`AxisKind::Rate`]) on plain decimal ticks over a fixed range;
+//!   other linear axes in engineering notation (exponents in steps of three; with a unit the SI
+//!   prefix and the unit on the tick, e.g. `5 ms`); log axes label the decades only;
+//! * a styled [`Series`] may be dashed, carry a confidence band and point markers; what tells two
+//!   series apart (solid vs dashed, marker shape) is drawn in the legend too;
+//! * the format ([`FigureFormat`]) is chosen by the command (`--format png|svg`) for everything
+//!   written inside [`with_options`]; [`save`] gives the file the format's extension.
 
-use std::path::Path;
+use std::cell::Cell;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -23,7 +36,66 @@ fn ensure_font() {
     });
 }
 
-/// One line of a panel.
+/// Image format of the figures (`--format`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum FigureFormat {
+    /// Raster (plotters' bitmap backend).
+    #[default]
+    Png,
+    /// Vector (plotters' SVG backend), for papers.
+    Svg,
+}
+
+impl FigureFormat {
+    /// The file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            FigureFormat::Png => "png",
+            FigureFormat::Svg => "svg",
+        }
+    }
+}
+
+/// How the figures of a command are written.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FigureOptions {
+    /// Image format.
+    pub format: FigureFormat,
+    /// Studies: add a panel at the nominal thresholds to the power curve.
+    pub nominal_panel: bool,
+}
+
+thread_local! {
+    static OPTIONS: Cell<FigureOptions> = const {
+        Cell::new(FigureOptions { format: FigureFormat::Png, nominal_panel: false })
+    };
+}
+
+/// Runs `f` with `options` in force for the figures written on this thread (restored afterwards,
+/// also on a panic). Commands wrap their work in it, so the libraries' figure code needs no extra
+/// parameter.
+pub fn with_options<R>(options: FigureOptions, f: impl FnOnce() -> R) -> R {
+    struct Restore(FigureOptions);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            OPTIONS.with(|o| o.set(self.0));
+        }
+    }
+    let _restore = Restore(OPTIONS.with(|o| o.replace(options)));
+    f()
+}
+
+/// The options in force on this thread.
+pub fn options() -> FigureOptions {
+    OPTIONS.with(|o| o.get())
+}
+
+/// `stem` with the extension of the format in force (`fig3_input_gap` → `fig3_input_gap.svg`).
+pub fn file_name(stem: &str) -> String {
+    format!("{stem}.{}", options().format.extension())
+}
+
+/// One plain line of a panel (solid, no band).
 #[derive(Clone, Debug)]
 pub struct Line<'a> {
     /// Legend label.
@@ -34,6 +106,43 @@ pub struct Line<'a> {
     pub y: &'a [f64],
     /// Colour index into the palette.
     pub color: usize,
+}
+
+/// Marker shape of a series' points.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Marker {
+    /// No markers.
+    #[default]
+    None,
+    /// Filled circles.
+    Circle,
+    /// Filled triangles.
+    Triangle,
+    /// Open squares.
+    Square,
+}
+
+/// A styled series: a line (solid or dashed, or none), an optional band and optional markers.
+#[derive(Clone, Debug, Default)]
+pub struct Series {
+    /// Legend label (empty: no legend entry).
+    pub label: String,
+    /// x values.
+    pub x: Vec<f64>,
+    /// y values.
+    pub y: Vec<f64>,
+    /// Colour index into the palette (`usize::MAX`: grey).
+    pub color: usize,
+    /// Dashed instead of solid.
+    pub dashed: bool,
+    /// Draw no line, only the markers.
+    pub no_line: bool,
+    /// Lower and upper edge of a shaded band (e.g. a confidence interval) at each x.
+    pub band: Option<(Vec<f64>, Vec<f64>)>,
+    /// Point markers.
+    pub marker: Marker,
+    /// Step function (holds each y until the next x), as an empirical CDF.
+    pub steps: bool,
 }
 
 /// A horizontal reference segment (a true value or a threshold) over `[x0, x1]`.
@@ -51,51 +160,215 @@ pub struct HRule {
     pub color: usize,
 }
 
-/// One panel: lines, reference segments, an optional vertical marker (the fault time).
+/// How an axis is scaled and labelled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AxisKind {
+    /// Linear, engineering notation.
+    #[default]
+    Linear,
+    /// A rate or probability: linear, plain decimals.
+    Rate,
+}
+
+/// Where the legend goes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Legend {
+    /// Upper left.
+    #[default]
+    UpperLeft,
+    /// Upper right.
+    UpperRight,
+    /// Lower left.
+    LowerLeft,
+    /// Lower right.
+    LowerRight,
+}
+
+/// One panel: lines, styled series, reference segments, an optional vertical marker.
 #[derive(Clone, Debug, Default)]
 pub struct Panel<'a> {
     /// Title.
     pub title: String,
-    /// x-axis label with unit.
+    /// x-axis label (with the unit in parentheses when [`Panel::x_unit`] is empty).
     pub x_label: String,
-    /// y-axis label with unit.
+    /// y-axis label.
     pub y_label: String,
-    /// Lines.
+    /// Plain solid lines.
     pub lines: Vec<Line<'a>>,
-    /// Reference segments.
+    /// Styled series.
+    pub series: Vec<Series>,
+    /// Reference segments (dashed).
     pub rules: Vec<HRule>,
+    /// Reference segments drawn solid (to tell two sets of rules apart).
+    pub solid_rules: Vec<HRule>,
     /// Vertical marker (x, label).
     pub marker: Option<(f64, String)>,
     /// Logarithmic y axis.
     pub log_y: bool,
+    /// Kind of the x axis.
+    pub x_kind: AxisKind,
+    /// Kind of the y axis.
+    pub y_kind: AxisKind,
+    /// Unit printed on the x ticks with an SI prefix (empty: none).
+    pub x_unit: String,
+    /// Unit printed on the y ticks with an SI prefix (empty: none).
+    pub y_unit: String,
+    /// Fixed x range.
+    pub x_range: Option<(f64, f64)>,
+    /// Fixed y range.
+    pub y_range: Option<(f64, f64)>,
+    /// Legend position.
+    pub legend: Legend,
 }
 
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(90, 90, 90),
+/// The Okabe–Ito palette without its yellow (too light on white) and black (kept for markers and
+/// references): blue, vermillion, bluish green, reddish purple, orange, sky blue, then black.
+const PALETTE: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(0, 0, 0),
 ];
 
-fn color(i: usize) -> RGBColor {
-    PALETTE[i % PALETTE.len()]
+/// The palette colour `i` (cyclic); `usize::MAX` is grey.
+pub fn color(i: usize) -> RGBColor {
+    if i == usize::MAX {
+        RGBColor(120, 120, 120)
+    } else {
+        PALETTE[i % PALETTE.len()]
+    }
+}
+
+const SI: [(i32, &str); 9] = [
+    (-12, "p"),
+    (-9, "n"),
+    (-6, "µ"),
+    (-3, "m"),
+    (0, ""),
+    (3, "k"),
+    (6, "M"),
+    (9, "G"),
+    (12, "T"),
+];
+
+/// A tick formatter for one axis range: engineering notation (a common exponent that is a
+/// multiple of three) or, with a unit, the SI prefix and the unit; plain decimals for rates. The
+/// decimals follow the range so neighbouring ticks differ.
+#[derive(Clone, Debug)]
+pub struct TickFormat {
+    exp3: i32,
+    decimals: usize,
+    unit: String,
+    rate: bool,
+}
+
+impl TickFormat {
+    /// The formatter for ticks over `[lo, hi]`.
+    pub fn new(lo: f64, hi: f64, kind: AxisKind, unit: &str) -> TickFormat {
+        let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
+        if kind == AxisKind::Rate {
+            // About seven ticks: the decimals the tick step needs.
+            let step = span / 7.0;
+            let decimals = (-step.log10()).ceil().clamp(1.0, 6.0) as usize;
+            return TickFormat {
+                exp3: 0,
+                decimals,
+                unit: String::new(),
+                rate: true,
+            };
+        }
+        let big = lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE);
+        let mut exp3 = (big.log10() / 3.0).floor() as i32 * 3;
+        if !unit.is_empty() {
+            exp3 = exp3.clamp(-12, 12);
+        }
+        let scaled = span / 10f64.powi(exp3) / 7.0;
+        let decimals = (-scaled.log10()).ceil().clamp(0.0, 6.0) as usize;
+        TickFormat {
+            exp3,
+            decimals,
+            unit: unit.to_string(),
+            rate: false,
+        }
+    }
+
+    /// The label of tick value `v`.
+    pub fn label(&self, v: f64) -> String {
+        if self.rate {
+            return format!("{:.*}", self.decimals, v);
+        }
+        let m = v / 10f64.powi(self.exp3);
+        // −0 prints as 0.
+        let m = if m == 0.0 { 0.0 } else { m };
+        let num = format!("{:.*}", self.decimals, m);
+        if !self.unit.is_empty() {
+            let prefix = SI
+                .iter()
+                .find(|(e, _)| *e == self.exp3)
+                .map(|(_, p)| *p)
+                .unwrap_or("");
+            format!("{num} {prefix}{}", self.unit)
+        } else if self.exp3 == 0 {
+            num
+        } else {
+            format!("{num}e{}", self.exp3)
+        }
+    }
+}
+
+/// The label of a log-axis tick: decades only (`1e-3`, or `1 ms` with a unit), empty elsewhere.
+fn log_label(v: f64, unit: &str) -> String {
+    if !(v > 0.0) {
+        return String::new();
+    }
+    let e = v.log10();
+    if (e - e.round()).abs() > 1e-9 {
+        return String::new();
+    }
+    let e = e.round() as i32;
+    if !unit.is_empty() {
+        if let Some((e3, p)) = SI.iter().find(|(e3, _)| e - e3 >= 0 && e - e3 < 3) {
+            return format!("{} {p}{unit}", 10i64.pow((e - e3) as u32));
+        }
+    }
+    match e {
+        0 => "1".into(),
+        1 => "10".into(),
+        2 => "100".into(),
+        _ => format!("1e{e}"),
+    }
 }
 
 fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
     let mut x = (f64::INFINITY, f64::NEG_INFINITY);
     let mut y = (f64::INFINITY, f64::NEG_INFINITY);
     let ok = |v: f64| v.is_finite() && (!panel.log_y || v > 0.0);
+    let mut take = |a: f64, b: f64| {
+        if a.is_finite() && ok(b) {
+            x = (x.0.min(a), x.1.max(a));
+            y = (y.0.min(b), y.1.max(b));
+        }
+    };
     for l in &panel.lines {
         for (&a, &b) in l.x.iter().zip(l.y) {
-            if a.is_finite() && ok(b) {
-                x = (x.0.min(a), x.1.max(a));
-                y = (y.0.min(b), y.1.max(b));
+            take(a, b);
+        }
+    }
+    for s in &panel.series {
+        for (&a, &b) in s.x.iter().zip(&s.y) {
+            take(a, b);
+        }
+        if let Some((lo, hi)) = &s.band {
+            for ((&a, &l), &h) in s.x.iter().zip(lo).zip(hi) {
+                take(a, l);
+                take(a, h);
             }
         }
     }
-    for r in &panel.rules {
+    for r in panel.rules.iter().chain(&panel.solid_rules) {
         if ok(r.y) {
             y = (y.0.min(r.y), y.1.max(r.y));
         }
@@ -111,77 +384,220 @@ fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
         };
     }
     if x.1 <= x.0 {
-        x.1 = x.0 + 1.0;
+        let w = 0.5 * x.0.abs().max(1e-12);
+        x = (x.0 - w, x.1 + w);
+    }
+    let (x0, x1) = panel.x_range.unwrap_or(x);
+    if let Some((a, b)) = panel.y_range {
+        return (x0, x1, a, b);
     }
     if panel.log_y {
         if y.1 <= y.0 {
             y = (y.0 / 2.0, y.1 * 2.0);
         }
-        (x.0, x.1, y.0 / 1.5, y.1 * 1.5)
+        (x0, x1, y.0 / 1.5, y.1 * 1.5)
     } else {
         let pad = if y.1 > y.0 {
             0.06 * (y.1 - y.0)
         } else {
             0.5 * y.0.abs().max(1e-12)
         };
-        (x.0, x.1, y.0 - pad, y.1 + pad)
+        (x0, x1, y.0 - pad, y.1 + pad)
     }
 }
 
+fn legend_position(l: Legend) -> SeriesLabelPosition {
+    match l {
+        Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+        Legend::UpperRight => SeriesLabelPosition::UpperRight,
+        Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
+        Legend::LowerRight => SeriesLabelPosition::LowerRight,
+    }
+}
+
+/// The points of a step function through (x, y): each y held until the next x.
+fn step_points(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(2 * pts.len());
+    for (i, &(x, y)) in pts.iter().enumerate() {
+        if i > 0 {
+            out.push((x, pts[i - 1].1));
+        }
+        out.push((x, y));
+    }
+    out
+}
+
+/// A legend glyph at backend point (x, y): a short solid or dashed line (or none) and the marker
+/// (or none). One element type for every style (absent parts are drawn fully transparent), so it
+/// fits plotters' legend closure.
+macro_rules! glyph {
+    ($x:expr, $y:expr, $c:expr, $dashed:expr, $line:expr, $marker:expr) => {{
+        let c: RGBColor = $c;
+        let line_style = if $line { c.stroke_width(2) } else { c.mix(0.0).stroke_width(0) };
+        let (s1, s2) = if $dashed {
+            (vec![(0, 0), (8, 0)], vec![(14, 0), (22, 0)])
+        } else {
+            (vec![(0, 0), (22, 0)], vec![(22, 0), (22, 0)])
+        };
+        let shown = |m: Marker| if $marker == m { c.filled() } else { c.mix(0.0).filled() };
+        let square = if $marker == Marker::Square {
+            c.stroke_width(2)
+        } else {
+            c.mix(0.0).stroke_width(0)
+        };
+        EmptyElement::at(($x, $y))
+            + PathElement::new(s1, line_style)
+            + PathElement::new(s2, line_style)
+            + Circle::new((11, 0), 4, shown(Marker::Circle))
+            + TriangleMarker::new((11, 0), 6, shown(Marker::Triangle))
+            + Rectangle::new([(7, -4), (15, 4)], square)
+    }};
+}
+
 fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
+    area: &DrawingArea<DB, Shift>,
     panel: &Panel<'_>,
 ) -> Result<(), String> {
     let (x0, x1, y0, y1) = range(panel);
+    let xf = TickFormat::new(x0, x1, panel.x_kind, &panel.x_unit);
+    let yf = TickFormat::new(y0, y1, panel.y_kind, &panel.y_unit);
     let mut builder = ChartBuilder::on(area);
     builder
-        .caption(&panel.title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(80);
+        .caption(&panel.title, ("sans-serif", 19))
+        .margin(14)
+        .x_label_area_size(46)
+        .y_label_area_size(84);
     macro_rules! body {
-        ($chart:expr) => {{
+        ($chart:expr, $ylab:expr) => {{
             let mut chart = $chart;
             chart
                 .configure_mesh()
                 .x_desc(panel.x_label.as_str())
                 .y_desc(panel.y_label.as_str())
                 .label_style(("sans-serif", 13))
-                .y_label_formatter(&|v| format!("{:.3e}", v))
+                .axis_desc_style(("sans-serif", 14))
+                .x_labels(7)
+                .y_labels(if panel.log_y { 12 } else { 7 })
+                .light_line_style(BLACK.mix(0.05))
+                .bold_line_style(BLACK.mix(0.12))
+                .x_label_formatter(&|v: &f64| xf.label(*v))
+                .y_label_formatter(&$ylab)
                 .draw()
                 .map_err(|e| e.to_string())?;
+            let visible = |b: f64| b.is_finite() && (!panel.log_y || b > 0.0);
+            for s in &panel.series {
+                let c = color(s.color);
+                if let Some((lo, hi)) = &s.band {
+                    let mut poly: Vec<(f64, f64)> = Vec::new();
+                    let mut back: Vec<(f64, f64)> = Vec::new();
+                    for ((&a, &l), &h) in s.x.iter().zip(lo).zip(hi) {
+                        if a.is_finite() && visible(l) && visible(h) {
+                            poly.push((a, l));
+                            back.push((a, h));
+                        }
+                    }
+                    if s.steps {
+                        poly = step_points(&poly);
+                        back = step_points(&back);
+                    }
+                    back.reverse();
+                    poly.extend(back);
+                    if poly.len() >= 3 {
+                        chart
+                            .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18).filled())))
+                            .map_err(|e| e.to_string())?;
+                    }
+                }
+            }
+            for s in &panel.series {
+                let c = color(s.color);
+                let mut pts: Vec<(f64, f64)> = s
+                    .x
+                    .iter()
+                    .zip(&s.y)
+                    .filter(|(a, b)| a.is_finite() && visible(**b))
+                    .map(|(a, b)| (*a, *b))
+                    .collect();
+                let raw = pts.clone();
+                if s.steps {
+                    pts = step_points(&pts);
+                }
+                let dashed = s.dashed;
+                let with_line = !s.no_line;
+                let marker = s.marker;
+                if with_line {
+                    let ann = if dashed {
+                        chart
+                            .draw_series(DashedLineSeries::new(pts, 7, 5, c.stroke_width(2)))
+                            .map_err(|e| e.to_string())?
+                    } else {
+                        chart
+                            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                            .map_err(|e| e.to_string())?
+                    };
+                    if !s.label.is_empty() {
+                        ann.label(s.label.as_str())
+                            .legend(move |(x, y)| glyph!(x, y, c, dashed, true, marker));
+                    }
+                }
+                macro_rules! markers {
+                    ($make:expr) => {{
+                        let ann = chart
+                            .draw_series(raw.iter().map($make))
+                            .map_err(|e| e.to_string())?;
+                        if !with_line && !s.label.is_empty() {
+                            ann.label(s.label.as_str())
+                                .legend(move |(x, y)| glyph!(x, y, c, dashed, false, marker));
+                        }
+                    }};
+                }
+                match marker {
+                    Marker::None => {}
+                    Marker::Circle => markers!(|&p: &(f64, f64)| Circle::new(p, 4, c.filled())),
+                    Marker::Triangle => {
+                        markers!(|&p: &(f64, f64)| TriangleMarker::new(p, 6, c.filled()))
+                    }
+                    Marker::Square => markers!(|&p: &(f64, f64)| EmptyElement::at(p)
+                        + Rectangle::new([(-4, -4), (4, 4)], c.stroke_width(2))),
+                }
+            }
             for l in &panel.lines {
                 let c = color(l.color);
                 let pts: Vec<(f64, f64)> = l
                     .x
                     .iter()
                     .zip(l.y)
-                    .filter(|(a, b)| a.is_finite() && b.is_finite() && (!panel.log_y || **b > 0.0))
+                    .filter(|(a, b)| a.is_finite() && visible(**b))
                     .map(|(a, b)| (*a, *b))
                     .collect();
                 chart
                     .draw_series(LineSeries::new(pts, c.stroke_width(1)))
                     .map_err(|e| e.to_string())?
                     .label(l.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+                    .legend(move |(x, y)| glyph!(x, y, c, false, true, Marker::None));
             }
-            for r in &panel.rules {
-                let c = color(r.color);
-                if r.y.is_finite() && (!panel.log_y || r.y > 0.0) {
-                    chart
-                        .draw_series(DashedLineSeries::new(
-                            vec![(r.x0, r.y), (r.x1, r.y)],
-                            6,
-                            4,
-                            c.stroke_width(2),
-                        ))
-                        .map_err(|e| e.to_string())?
-                        .label(r.label.as_str())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+            for (rules, dashed) in [(&panel.solid_rules, false), (&panel.rules, true)] {
+                for r in rules {
+                    let c = color(r.color);
+                    if !visible(r.y) {
+                        continue;
+                    }
+                    let pts = vec![(r.x0, r.y), (r.x1, r.y)];
+                    let ann = if dashed {
+                        chart
+                            .draw_series(DashedLineSeries::new(pts, 9, 6, c.stroke_width(2)))
+                            .map_err(|e| e.to_string())?
+                    } else {
+                        chart
+                            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                            .map_err(|e| e.to_string())?
+                    };
+                    ann.label(r.label.as_str())
+                        .legend(move |(x, y)| glyph!(x, y, c, dashed, true, Marker::None));
                 }
             }
             if let Some((xm, label)) = &panel.marker {
-                let c = BLACK.mix(0.6);
+                let c = RGBColor(90, 90, 90);
                 chart
                     .draw_series(DashedLineSeries::new(
                         vec![(*xm, y0), (*xm, y1)],
@@ -191,53 +607,263 @@ fn draw_panel<DB: DrawingBackend>(
                     ))
                     .map_err(|e| e.to_string())?
                     .label(label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c));
             }
             chart
                 .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
+                .background_style(WHITE.mix(0.9))
                 .border_style(BLACK.mix(0.3))
                 .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::UpperLeft)
+                .legend_area_size(30)
+                .position(legend_position(panel.legend))
                 .draw()
                 .map_err(|e| e.to_string())?;
         }};
     }
     if panel.log_y {
+        let unit = panel.y_unit.clone();
+        // Under two decades the decades alone are too few labels: label every tick.
+        let few = y1 / y0 < 100.0;
         body!(
             builder
                 .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
-                .map_err(|e| e.to_string())?
+                .map_err(|e| e.to_string())?,
+            |v: &f64| if few { yf.label(*v) } else { log_label(*v, &unit) }
         );
     } else {
         body!(
             builder
                 .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(|e| e.to_string())?
+                .map_err(|e| e.to_string())?,
+            |v: &f64| yf.label(*v)
         );
     }
     Ok(())
 }
 
-/// Draws `panels` stacked vertically into a PNG of `width × (height per panel)` pixels.
+/// A heat map: a value in [0, 1] per cell of a grid of swept values (non-uniform spacing is fine:
+/// cells are categories), annotated with the value.
+#[derive(Clone, Debug, Default)]
+pub struct HeatMap {
+    /// Title.
+    pub title: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// Tick labels of the x cells.
+    pub x_ticks: Vec<String>,
+    /// Tick labels of the y cells.
+    pub y_ticks: Vec<String>,
+    /// Values, `values[iy][ix]` (NaN: no value).
+    pub values: Vec<Vec<f64>>,
+}
+
+fn draw_heatmap<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    h: &HeatMap,
+) -> Result<(), String> {
+    use plotters::coord::ranged1d::{IntoSegmentedCoord, SegmentValue};
+    use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
+    let nx = h.x_ticks.len().max(1) as i32;
+    let ny = h.y_ticks.len().max(1) as i32;
+    let mut chart = ChartBuilder::on(area)
+        .caption(&h.title, ("sans-serif", 19))
+        .margin(14)
+        .x_label_area_size(46)
+        .y_label_area_size(84)
+        .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented())
+        .map_err(|e| e.to_string())?;
+    let tick = |ticks: &[String], v: &SegmentValue<i32>| match v {
+        SegmentValue::CenterOf(i) => ticks.get(*i as usize).cloned().unwrap_or_default(),
+        _ => String::new(),
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(h.x_label.as_str())
+        .y_desc(h.y_label.as_str())
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .x_label_formatter(&|v| tick(&h.x_ticks, v))
+        .y_label_formatter(&|v| tick(&h.y_ticks, v))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (iy, row) in h.values.iter().enumerate() {
+        for (ix, &v) in row.iter().enumerate() {
+            let (x, y) = (ix as i32, iy as i32);
+            let fill = if v.is_finite() {
+                ViridisRGB.get_color(v.clamp(0.0, 1.0) as f32)
+            } else {
+                RGBColor(220, 220, 220)
+            };
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [
+                        (SegmentValue::Exact(x), SegmentValue::Exact(y)),
+                        (SegmentValue::Exact(x + 1), SegmentValue::Exact(y + 1)),
+                    ],
+                    fill.filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+            let text = if v.is_finite() {
+                format!("{v:.2}")
+            } else {
+                "–".into()
+            };
+            // Dark text on the light end of viridis, white on the dark end.
+            let ink = if v.is_finite() && v > 0.6 {
+                BLACK
+            } else {
+                WHITE
+            };
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    text,
+                    (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)),
+                    ("sans-serif", 14)
+                        .into_font()
+                        .color(&ink)
+                        .pos(plotters::style::text_anchor::Pos::new(
+                            plotters::style::text_anchor::HPos::Center,
+                            plotters::style::text_anchor::VPos::Center,
+                        )),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(())
+}
+
+/// What a figure file holds.
+enum Content<'p, 'a> {
+    Panels(&'p [Panel<'a>]),
+    HeatMaps(&'p [HeatMap]),
+}
+
+fn draw_all<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    content: &Content<'_, '_>,
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    match content {
+        Content::Panels(panels) => {
+            let areas = root.split_evenly((panels.len().max(1), 1));
+            for (a, p) in areas.iter().zip(panels.iter()) {
+                draw_panel(a, p)?;
+            }
+        }
+        Content::HeatMaps(maps) => {
+            let areas = root.split_evenly((maps.len().max(1), 1));
+            for (a, h) in areas.iter().zip(maps.iter()) {
+                draw_heatmap(a, h)?;
+            }
+        }
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+fn write_file(
+    path: &Path,
+    content: Content<'_, '_>,
+    n: usize,
+    width: u32,
+    panel_height: u32,
+) -> Result<PathBuf, AppError> {
+    ensure_font();
+    let fmt = options().format;
+    let path = path.with_extension(fmt.extension());
+    let err = |m: String| AppError::Plot {
+        path: path.display().to_string(),
+        message: m,
+    };
+    let size = (width, panel_height * n.max(1) as u32);
+    match fmt {
+        FigureFormat::Png => {
+            draw_all(BitMapBackend::new(&path, size).into_drawing_area(), &content).map_err(err)?
+        }
+        FigureFormat::Svg => {
+            draw_all(SVGBackend::new(&path, size).into_drawing_area(), &content).map_err(err)?
+        }
+    }
+    Ok(path)
+}
+
+/// Draws `panels` stacked vertically into a figure of `width × (height per panel)` pixels, in the
+/// format in force ([`with_options`]); the extension of `path` is replaced by the format's.
 pub fn save(
     path: &Path,
     panels: &[Panel<'_>],
     width: u32,
     panel_height: u32,
 ) -> Result<(), AppError> {
-    ensure_font();
-    let err = |m: String| AppError::Plot {
-        path: path.display().to_string(),
-        message: m,
-    };
-    let n = panels.len().max(1) as u32;
-    let root = BitMapBackend::new(path, (width, panel_height * n)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let areas = root.split_evenly((n as usize, 1));
-    for (a, p) in areas.iter().zip(panels) {
-        draw_panel(a, p).map_err(err)?;
+    write_file(
+        path,
+        Content::Panels(panels),
+        panels.len(),
+        width,
+        panel_height,
+    )
+    .map(|_| ())
+}
+
+/// Draws heat maps stacked vertically, like [`save`].
+pub fn save_heatmaps(
+    path: &Path,
+    maps: &[HeatMap],
+    width: u32,
+    panel_height: u32,
+) -> Result<(), AppError> {
+    write_file(
+        path,
+        Content::HeatMaps(maps),
+        maps.len(),
+        width,
+        panel_height,
+    )
+    .map(|_| ())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_ticks_are_plain_decimals() {
+        let f = TickFormat::new(0.0, 1.0, AxisKind::Rate, "");
+        assert_eq!(f.label(1.0), "1.0");
+        assert_eq!(f.label(0.9), "0.9");
+        let f = TickFormat::new(0.0, 0.02, AxisKind::Rate, "");
+        assert_eq!(f.label(0.005), "0.005");
     }
-    root.present().map_err(|e| err(e.to_string()))?;
-    Ok(())
+
+    #[test]
+    fn other_ticks_use_engineering_notation() {
+        let f = TickFormat::new(0.0, 0.02, AxisKind::Linear, "s");
+        assert_eq!(f.label(0.005), "5 ms");
+        assert_eq!(f.label(0.015), "15 ms");
+        let f = TickFormat::new(-20000.0, -18000.0, AxisKind::Linear, "");
+        assert_eq!(f.label(-19500.0), "-19.5e3");
+        let f = TickFormat::new(1.0, 1.5, AxisKind::Linear, "");
+        assert_eq!(f.label(1.05), "1.05");
+        assert_eq!(f.label(1.1), "1.10");
+        assert_eq!(log_label(1e-3, ""), "1e-3");
+        assert_eq!(log_label(2e-3, ""), "");
+        assert_eq!(log_label(10.0, ""), "10");
+        assert_eq!(log_label(1e-2, "s"), "10 ms");
+    }
+
+    #[test]
+    fn options_are_scoped() {
+        assert_eq!(file_name("a"), "a.png");
+        let svg = FigureOptions {
+            format: FigureFormat::Svg,
+            nominal_panel: true,
+        };
+        with_options(svg, || {
+            assert_eq!(file_name("a"), "a.svg");
+            assert!(options().nominal_panel);
+        });
+        assert_eq!(file_name("a"), "a.png");
+    }
 }

@@ -27,6 +27,7 @@ use clap::{Parser, Subcommand};
 
 use crate::error::AppError;
 use crate::experiment::{Experiment, Overrides};
+use crate::plot::{FigureFormat, FigureOptions};
 use crate::plugins::{BuiltinEstimators, BuiltinStructures, builtin};
 use crate::progress::Progress;
 use crate::recorded::NanPolicy;
@@ -125,6 +126,11 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
 
     /// Runs one parsed command.
     pub fn execute(&self, command: Command) -> Result<(), AppError> {
+        let figures = command.figure_options();
+        crate::plot::with_options(figures, || self.execute_command(command))
+    }
+
+    fn execute_command(&self, command: Command) -> Result<(), AppError> {
         let reg = &self.registry;
         match command {
             Command::Discretize {
@@ -146,6 +152,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 duration,
                 quiet,
                 force,
+                ..
             } => {
                 let sc = Scenario::default_scenario();
                 let exp = Experiment::resolve(
@@ -176,6 +183,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 quiet,
                 force,
+                ..
             } => {
                 let sc = Scenario::load(&scenario)?;
                 let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
@@ -192,6 +200,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 nan,
                 quiet,
                 force,
+                ..
             } => study::estimate(
                 reg,
                 &study::EstimateArgs {
@@ -216,6 +225,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 quiet,
                 force,
+                ..
             } => study::montecarlo(
                 reg, &scenario, runs, seed, threads, &shard, &out, quiet, force,
             ),
@@ -224,8 +234,11 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 allow_mixed_versions,
                 force,
+                ..
             } => study::merge(&dirs, &out, allow_mixed_versions, force),
-            Command::Wordlength { out, quiet, force } => {
+            Command::Wordlength {
+                out, quiet, force, ..
+            } => {
                 let cfg = crate::wordlength::WordlengthConfig::default();
                 let r = crate::wordlength::wordlength_with(&cfg, &out, quiet, force)?;
                 if !quiet {
@@ -323,6 +336,9 @@ pub enum Command {
         /// keeping its other files.
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Run any scenario file like `reproduce`.
     #[command(
@@ -341,6 +357,9 @@ pub enum Command {
         /// keeping its other files.
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Run the structure, estimator and residual tests on your own recorded CSV data.
     #[command(
@@ -381,6 +400,9 @@ pub enum Command {
         /// keeping its other files.
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Monte Carlo study: N fault and N fault-free runs (optionally swept), detection statistics.
     #[command(
@@ -414,6 +436,12 @@ pub enum Command {
         /// keeping its other files.
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
+        /// Also draw the power curve at the nominal thresholds (a second panel).
+        #[arg(long)]
+        nominal_panel: bool,
     },
     /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs.
     #[command(after_help = "Example:\n  fdi wordlength --out out/wordlength\n\n\
@@ -430,6 +458,9 @@ pub enum Command {
         /// keeping its other files.
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Merge shard directories of one study into what an unsharded run writes.
     #[command(after_help = "Example:\n  fdi merge out/mc-0 out/mc-1 --out out/mc")]
@@ -448,5 +479,39 @@ pub enum Command {
         /// keeping its other files.
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
+        /// Also draw the power curve at the nominal thresholds (a second panel).
+        #[arg(long)]
+        nominal_panel: bool,
     },
+}
+
+impl Command {
+    /// How the command writes its figures (`--format`, `--nominal-panel`); defaults for commands
+    /// without figures.
+    pub fn figure_options(&self) -> FigureOptions {
+        let (format, nominal_panel) = match self {
+            Command::Reproduce { format, .. }
+            | Command::Run { format, .. }
+            | Command::Estimate { format, .. }
+            | Command::Wordlength { format, .. } => (*format, false),
+            Command::Montecarlo {
+                format,
+                nominal_panel,
+                ..
+            }
+            | Command::Merge {
+                format,
+                nominal_panel,
+                ..
+            } => (*format, *nominal_panel),
+            _ => (FigureFormat::Png, false),
+        };
+        FigureOptions {
+            format,
+            nominal_panel,
+        }
+    }
 }

@@ -117,7 +117,18 @@ pub fn montecarlo(
     quiet: bool,
     force: bool,
 ) -> Result<(), AppError> {
-    let sc = Scenario::load(scenario)?;
+    let mut sc = Scenario::load(scenario)?;
+    // A study's calibrated thresholds answer "at a false-alarm rate per run I can live with":
+    // per-run target unless the scenario names one (the choice is recorded in the summary's
+    // scenario document).
+    // (A `tests` that is not a table cannot take the key; resolving reports it with its line.)
+    if sc.get("tests.calibration_target").is_none() {
+        sc.set(
+            "tests.calibration_target",
+            toml::Value::String("per_run".into()),
+        )
+        .ok();
+    }
     let exp = Experiment::resolve(
         reg,
         &sc,
@@ -136,6 +147,7 @@ pub fn montecarlo(
     let study = montecarlo::simulate(reg, &exp, &opts)?;
     let secs = t0.elapsed().as_secs_f64();
     let s = montecarlo::write(&study, out, force)?;
+    warn(&s);
     if !quiet {
         print_study(&s)?;
         print(&format!(
@@ -157,12 +169,20 @@ pub fn merge(
 ) -> Result<(), AppError> {
     let study = montecarlo::merge(dirs, allow_mixed_versions)?;
     let s = montecarlo::write(&study, out, force)?;
+    warn(&s);
     print_study(&s)?;
     print(&format!(
         "merged {} shards into {}\n",
         dirs.len(),
         out.display()
     ))
+}
+
+/// The summary's warnings on stderr (also with --quiet: they say the numbers may mislead).
+fn warn(s: &StudySummary) {
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
 }
 
 fn print_study(s: &StudySummary) -> Result<(), AppError> {

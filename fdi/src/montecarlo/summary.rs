@@ -1,22 +1,31 @@
 //! `summary.json` of a study: a pure function of the sorted rows and the study's metadata, computed
 //! with the library's statistics (`fdi_tests::metrics` for Clopper–Pearson intervals and delays,
-//! `fdi_tests::scoring` for the pooled per-sample rate and the ROC).
+//! `fdi_tests::scoring` for the pooled per-sample rate, the ROC, its AUC with DeLong's interval and
+//! how well the calibration runs resolve the target).
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
 use fdi_tests::metrics::{DelayStats, clopper_pearson};
-use fdi_tests::scoring::{rate_over_runs_checked, roc_points};
+use fdi_tests::scoring::{auc_delong, quantile_resolution, rate_over_runs_checked, roc_points};
 
 use super::rows::RunRow;
 use super::{Study, StudyMeta};
 use crate::error::AppError;
 use crate::report::{Num, Region};
+use crate::scenario::{CalibrationTarget, ScenarioFile};
 use crate::sim::RunKind;
 
-/// Version of the `summary.json` layout of a study.
-pub const STUDY_SCHEMA_VERSION: u32 = 2;
+/// Version of the `summary.json` layout of a study (3: AUC, delay intervals, calibration check).
+pub const STUDY_SCHEMA_VERSION: u32 = 3;
+
+/// The calibration check warns when the false-alarm rate a calibrated threshold achieves has a
+/// larger relative standard deviation than this.
+pub const CALIBRATION_WARN_RELATIVE_SD: f64 = 0.25;
+
+/// The relative precisions for which the calibration check says how many runs are needed.
+pub const CALIBRATION_PRECISIONS: [f64; 2] = [0.25, 0.1];
 
 /// What the rates and intervals mean (written into every summary).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -31,6 +40,10 @@ pub struct Conventions {
     pub delays: String,
     /// Estimates.
     pub estimates: String,
+    /// AUC and its interval.
+    pub auc: String,
+    /// Delay intervals.
+    pub delay_intervals: String,
 }
 
 impl Default for Conventions {
@@ -47,6 +60,12 @@ impl Default for Conventions {
                 "seconds from the fault sample to the first alarm, detected runs; type-7 quantiles"
                     .into(),
             estimates: "fault runs; before = window ending at the fault, after = last window"
+                .into(),
+            auc: "area under the ROC of the per-run largest exceedance scores (fault runs within \
+                  the horizon vs null runs after the reference window), ties count 1/2; interval: \
+                  DeLong variance, normal 95 %, clipped to [0, 1]"
+                .into(),
+            delay_intervals: "mean: Student-t 95 %; median: distribution-free order-statistic 95 %"
                 .into(),
         }
     }
@@ -75,8 +94,12 @@ pub struct ThresholdStats {
     pub null_runs: u64,
     /// Mean delay of the detected runs, s.
     pub delay_mean_s: Option<f64>,
+    /// Its Student-t interval (≥ 2 detected runs).
+    pub delay_mean_ci95: Option<[f64; 2]>,
     /// Median delay, s.
     pub delay_median_s: Option<f64>,
+    /// Its order-statistic interval (enough detected runs for the level).
+    pub delay_median_ci95: Option<[f64; 2]>,
     /// 90 % quantile of the delay, s.
     pub delay_p90_s: Option<f64>,
 }
@@ -91,6 +114,45 @@ pub struct TestStudy {
     pub calibrated: Option<ThresholdStats>,
     /// ROC points (per-run false-alarm probability, detection rate) from the per-run scores.
     pub roc: Vec<[f64; 2]>,
+    /// Area under that ROC with its DeLong interval (≥ 2 runs of each kind).
+    pub auc: Option<AucSummary>,
+}
+
+/// The area under a test's ROC at one point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AucSummary {
+    /// Â.
+    pub value: f64,
+    /// DeLong interval.
+    pub ci95: [f64; 2],
+    /// DeLong variance of Â.
+    pub variance: f64,
+    /// Fault runs.
+    pub fault_runs: u64,
+    /// Null runs.
+    pub null_runs: u64,
+}
+
+/// Whether the calibration runs resolve the calibration target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationCheck {
+    /// `per_run` or `per_sample`.
+    pub target: String,
+    /// The target value (`tests.calibration_rate`).
+    pub rate: f64,
+    /// Fault-free calibration runs (`tests.calibration_runs`).
+    pub runs: u64,
+    /// Values the threshold is a quantile of: runs (per run) or runs × monitored samples per run
+    /// (per sample; optimistic, since samples within a run are correlated).
+    pub values: u64,
+    /// Values expected beyond the threshold (values × rate).
+    pub expected_beyond: f64,
+    /// Relative standard deviation of the false-alarm rate the threshold achieves.
+    pub relative_sd: f64,
+    /// Calibration runs needed for a relative standard deviation of 25 % and of 10 %.
+    pub runs_needed: BTreeMap<String, u64>,
+    /// Set when `relative_sd` exceeds [`CALIBRATION_WARN_RELATIVE_SD`]: what is wrong and what helps.
+    pub warning: Option<String>,
 }
 
 /// Mean and standard deviation of an estimate over the fault runs.
@@ -145,6 +207,10 @@ pub struct StudySummary {
     pub conventions: Conventions,
     /// Swept keys (empty without a sweep).
     pub sweep_keys: Vec<String>,
+    /// How well the calibration runs resolve the target (`None` without calibration).
+    pub calibration: Option<CalibrationCheck>,
+    /// Warnings (also printed on stderr), e.g. the calibration check's.
+    pub warnings: Vec<String>,
     /// One entry per point (one without a sweep).
     pub points: Vec<PointSummary>,
 }
@@ -172,6 +238,7 @@ pub fn threshold_stats(
     let fault: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Fault).collect();
     let nulls: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Null).collect();
     let mut delays = DelayStats::default();
+    let pair = |i: fdi_tests::metrics::Interval| [i.low, i.high];
     let mut detected = 0u64;
     for r in &fault {
         let (d, _) = r.tests[t].under(calibrated);
@@ -190,6 +257,7 @@ pub fn threshold_stats(
     let any_fa = per_run.iter().filter(|(e, _)| *e > 0.0).count() as u64;
     let pooled = rate_over_runs_checked(&per_run, confidence)?;
     let n_null = per_run.len() as u64;
+    let dsum = delays.summary(confidence, 1.0)?;
     Ok(ThresholdStats {
         detection_rate: (!fault.is_empty()).then(|| detected as f64 / fault.len() as f64),
         detection_rate_ci95: ci(detected, fault.len() as u64, confidence)?,
@@ -201,7 +269,9 @@ pub fn threshold_stats(
         p_false_alarm_per_run_ci95: ci(any_fa, n_null, confidence)?,
         null_runs: n_null,
         delay_mean_s: delays.mean().and_then(finite),
+        delay_mean_ci95: dsum.and_then(|d| d.mean_interval).map(pair),
         delay_median_s: delays.quantile(0.5)?.and_then(finite),
+        delay_median_ci95: dsum.and_then(|d| d.median_interval).map(pair),
         delay_p90_s: delays.quantile(0.9)?.and_then(finite),
     })
 }
@@ -226,15 +296,99 @@ fn mean_std(v: impl Iterator<Item = f64>) -> MeanStd {
     }
 }
 
+/// The per-run largest scores of test `t` in the runs of `kind`.
+fn scores(rows: &[&RunRow], t: usize, kind: RunKind) -> Vec<f64> {
+    rows.iter()
+        .filter(|r| r.kind == kind)
+        .map(|r| r.tests[t].max_score)
+        .collect()
+}
+
 /// The ROC of test `t` from the per-run largest scores of `rows`.
 pub fn roc(rows: &[&RunRow], t: usize) -> Vec<(f64, f64)> {
-    let score = |k: RunKind| -> Vec<f64> {
-        rows.iter()
-            .filter(|r| r.kind == k)
-            .map(|r| r.tests[t].max_score)
-            .collect()
+    roc_points(
+        &scores(rows, t, RunKind::Fault),
+        &scores(rows, t, RunKind::Null),
+    )
+}
+
+/// The AUC of test `t` from the per-run largest scores of `rows`, with its DeLong interval.
+pub fn auc(rows: &[&RunRow], t: usize, confidence: f64) -> Result<Option<AucSummary>, AppError> {
+    let a = auc_delong(
+        &scores(rows, t, RunKind::Fault),
+        &scores(rows, t, RunKind::Null),
+        confidence,
+    )?;
+    Ok(a.map(|a| AucSummary {
+        value: a.auc,
+        ci95: [a.interval.low, a.interval.high],
+        variance: a.variance,
+        fault_runs: a.fault_runs,
+        null_runs: a.null_runs,
+    }))
+}
+
+/// The calibration check of a study: `None` when it was not calibrated.
+pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppError> {
+    let calibrated = study
+        .meta
+        .thresholds
+        .iter()
+        .any(|t| t.values().any(|v| v.is_some()));
+    if !calibrated {
+        return Ok(None);
+    }
+    let file: ScenarioFile = serde_json::from_value(study.meta.scenario.clone()).map_err(|e| {
+        AppError::Internal(format!("the study's scenario document does not read back: {e}"))
+    })?;
+    let t = &file.tests;
+    let runs = u64::from(t.calibration_runs);
+    // Monitored samples of a fault-free run (calibration runs have the null runs' length).
+    let per_run = study
+        .rows
+        .iter()
+        .find(|r| r.kind == RunKind::Null)
+        .and_then(|r| r.tests.first())
+        .map(|x| x.samples.max(1))
+        .unwrap_or(1);
+    let (values, unit) = match t.calibration_target {
+        CalibrationTarget::PerRun => (runs, 1),
+        CalibrationTarget::PerSample => (runs.saturating_mul(per_run), per_run),
     };
-    roc_points(&score(RunKind::Fault), &score(RunKind::Null))
+    let rate = t.calibration_rate;
+    let res = quantile_resolution(values, rate, CALIBRATION_WARN_RELATIVE_SD)?;
+    let mut runs_needed = BTreeMap::new();
+    for r in CALIBRATION_PRECISIONS {
+        let need = quantile_resolution(values, rate, r)?.needed;
+        runs_needed.insert(format!("{}%", (r * 100.0).round()), need.div_ceil(unit));
+    }
+    let warning = (res.relative_sd > CALIBRATION_WARN_RELATIVE_SD).then(|| {
+        let what = match t.calibration_target {
+            CalibrationTarget::PerRun => "per-run false-alarm target",
+            CalibrationTarget::PerSample => "per-sample false-alarm target",
+        };
+        let need = |k: &str| runs_needed.get(k).copied().unwrap_or(0);
+        format!(
+            "tests.calibration_runs = {runs} cannot resolve the {what} tests.calibration_rate = \
+             {rate}: about {:.1} of {values} calibration values lie beyond the threshold, so the \
+             false-alarm rate it achieves is uncertain by ±{:.0} % (relative standard deviation); \
+             {} calibration runs give ±25 %, {} give ±10 %",
+            res.expected_beyond,
+            100.0 * res.relative_sd,
+            need("25%"),
+            need("10%"),
+        )
+    });
+    Ok(Some(CalibrationCheck {
+        target: t.calibration_target.name().to_string(),
+        rate,
+        runs,
+        values,
+        expected_beyond: res.expected_beyond,
+        relative_sd: res.relative_sd,
+        runs_needed,
+        warning,
+    }))
 }
 
 fn point_summary(study: &Study, p: usize) -> Result<PointSummary, AppError> {
@@ -257,6 +411,7 @@ fn point_summary(study: &Study, p: usize) -> Result<PointSummary, AppError> {
                     None
                 },
                 roc: roc(&rows, t).into_iter().map(|(a, b)| [a, b]).collect(),
+                auc: auc(&rows, t, 0.95)?,
             },
         );
     }
@@ -307,6 +462,12 @@ fn point_summary(study: &Study, p: usize) -> Result<PointSummary, AppError> {
 /// The study's summary.
 pub fn summary(study: &Study) -> Result<StudySummary, AppError> {
     let m: &StudyMeta = &study.meta;
+    let calibration = calibration_check(study)?;
+    let warnings = calibration
+        .as_ref()
+        .and_then(|c| c.warning.clone())
+        .into_iter()
+        .collect();
     Ok(StudySummary {
         schema_version: STUDY_SCHEMA_VERSION,
         fdi_version: m.fdi_version.clone(),
@@ -315,6 +476,8 @@ pub fn summary(study: &Study) -> Result<StudySummary, AppError> {
         seed: m.seed,
         conventions: Conventions::default(),
         sweep_keys: study.layout.keys.clone(),
+        calibration,
+        warnings,
         points: (0..m.point_values.len())
             .map(|p| point_summary(study, p))
             .collect::<Result<_, _>>()?,

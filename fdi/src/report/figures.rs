@@ -1,6 +1,8 @@
 //! The figures of a run: the input and output (Fig. 3 of the paper), one figure per model parameter
 //! with its true value where known, one per residual test with its nominal and calibrated bounds,
-//! and an overview. Labels and units come from the plug-ins.
+//! and an overview. Labels and units come from the plug-ins. Nominal thresholds are solid, calibrated
+//! ones dashed (in the legend too); time ticks carry their unit (`500 ms`), other values use
+//! engineering notation; the format is the one in force ([`crate::plot::with_options`]).
 
 use std::path::Path;
 
@@ -23,10 +25,11 @@ pub struct FigureLabels {
 }
 
 /// Writes the figures of a run into `dir`: `fig3_input_gap.png`, one figure per model parameter
-/// (`fig4_<name>.png`, …), one per test (after those), and `overview.png`. Returns the file names.
-pub fn figures(
+/// (`fig4_<name>.png`, …), one per test (after those), and `overview.png` (`.svg` with
+/// `--format svg`). Returns the file names.
+pub fn figures<'a>(
     dir: &Path,
-    rec: &SeriesRecorder,
+    rec: &'a SeriesRecorder,
     summary: &RunFacts,
     labels: &FigureLabels,
 ) -> Result<Vec<String>, AppError> {
@@ -42,9 +45,16 @@ pub fn figures(
     let t_end = rec.t.last().copied().unwrap_or(1.0);
     let fault_t = summary.fault_sample.map(|f| f as f64 * summary.dt);
     let marker = fault_t.map(|t| (t, "fault".to_string()));
-    let xl = "time t (s)".to_string();
+    let xl = "time t".to_string();
+    let time_axis = |p: Panel<'a>| -> Panel<'a> {
+        Panel {
+            x_unit: "s".into(),
+            x_range: Some((0.0, t_end)),
+            ..p
+        }
+    };
 
-    let mut fig3 = vec![Panel {
+    let mut fig3 = vec![time_axis(Panel {
         title: format!("Input: {}", input_label.0),
         x_label: xl.clone(),
         y_label: format!("{} ({})", input_label.0, input_label.1),
@@ -56,7 +66,7 @@ pub fn figures(
         }],
         marker: marker.clone(),
         ..Default::default()
-    }];
+    })];
     if rec.w.iter().any(|w| w.is_finite()) {
         fig3[0].lines.push(Line {
             label: "excitation w (V)".into(),
@@ -65,7 +75,7 @@ pub fn figures(
             color: 1,
         });
     }
-    fig3.push(Panel {
+    fig3.push(time_axis(Panel {
         title: format!("Output: {}", output_label.0),
         x_label: xl.clone(),
         y_label: format!("{} ({})", output_label.0, output_label.1),
@@ -77,10 +87,10 @@ pub fn figures(
         }],
         marker: marker.clone(),
         ..Default::default()
-    });
-    let name = "fig3_input_gap.png";
-    plot::save(&dir.join(name), &fig3, 1000, 360)?;
-    files.push(name.to_string());
+    }));
+    let name = plot::file_name("fig3_input_gap");
+    plot::save(&dir.join(&name), &fig3, 1000, 360)?;
+    files.push(name);
 
     let mut fig_no = 4;
     let mut overview: Vec<Panel<'_>> = vec![fig3[1].clone()];
@@ -106,7 +116,7 @@ pub fn figures(
                 });
             }
         }
-        let p = Panel {
+        let p = time_axis(Panel {
             title: format!("Estimate of {n}"),
             x_label: xl.clone(),
             y_label: format!("{n} ({unit})"),
@@ -118,9 +128,9 @@ pub fn figures(
             }],
             rules,
             marker: marker.clone(),
-            log_y: false,
-        };
-        let name = format!("fig{fig_no}_{n}.png");
+            ..Default::default()
+        });
+        let name = plot::file_name(&format!("fig{fig_no}_{n}"));
         plot::save(&dir.join(&name), std::slice::from_ref(&p), 1000, 420)?;
         files.push(name);
         overview.push(p);
@@ -132,23 +142,34 @@ pub fn figures(
             .get(i)
             .cloned()
             .unwrap_or_else(|| ("statistic".into(), false));
-        let mut rules = Vec::new();
-        for (b, label, color) in [(t.nominal, "nominal", 1), (t.calibrated, "calibrated", 2)] {
+        // Nominal solid (vermillion), calibrated dashed (bluish green): told apart by colour and
+        // by dash, so neither hides the other where they coincide.
+        let mut solid = Vec::new();
+        let mut dashed = Vec::new();
+        for (b, label, color, calibrated) in [
+            (t.nominal, "nominal", 1, false),
+            (t.calibrated, "calibrated", 2, true),
+        ] {
             if let Some(b) = b {
                 for (y, side) in [(b.lower, "lower"), (b.upper, "upper")] {
                     if y.is_finite() {
-                        rules.push(HRule {
+                        let r = HRule {
                             label: format!("{label} {side} threshold"),
                             y,
                             x0: 0.0,
                             x1: t_end,
                             color,
-                        });
+                        };
+                        if calibrated {
+                            dashed.push(r);
+                        } else {
+                            solid.push(r);
+                        }
                     }
                 }
             }
         }
-        let p = Panel {
+        let p = time_axis(Panel {
             title: format!("Residual test: {}", t.name),
             x_label: xl.clone(),
             y_label: format!("{stat_label} (-)"),
@@ -158,17 +179,20 @@ pub fn figures(
                 y: &rec.stats[i],
                 color: 0,
             }],
-            rules,
+            rules: dashed,
+            solid_rules: solid,
             marker: marker.clone(),
             log_y,
-        };
-        let name = format!("fig{fig_no}_{}.png", t.name);
+            ..Default::default()
+        });
+        let name = plot::file_name(&format!("fig{fig_no}_{}", t.name));
         plot::save(&dir.join(&name), std::slice::from_ref(&p), 1000, 420)?;
         files.push(name);
         overview.push(p);
         fig_no += 1;
     }
-    plot::save(&dir.join("overview.png"), &overview, 1000, 260)?;
-    files.push("overview.png".into());
+    let name = plot::file_name("overview");
+    plot::save(&dir.join(&name), &overview, 1000, 260)?;
+    files.push(name);
     Ok(files)
 }
