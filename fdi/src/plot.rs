@@ -182,6 +182,8 @@ pub enum Legend {
     LowerLeft,
     /// Lower right.
     LowerRight,
+    /// Beside the plot, on the right (never over the data).
+    Right,
 }
 
 /// One panel: lines, styled series, reference segments, an optional vertical marker.
@@ -301,8 +303,14 @@ impl TickFormat {
             return format!("{:.*}", self.decimals, v);
         }
         let m = v / 10f64.powi(self.exp3);
-        // −0 prints as 0.
-        let m = if m == 0.0 { 0.0 } else { m };
+        if m.abs() < 0.5 * 10f64.powi(-(self.decimals as i32)) {
+            // Zero (or −0) without exponent or decimals noise.
+            return if self.unit.is_empty() {
+                "0".into()
+            } else {
+                format!("0 {}", self.unit)
+            };
+        }
         let num = format!("{:.*}", self.decimals, m);
         if !self.unit.is_empty() {
             let prefix = SI
@@ -319,26 +327,43 @@ impl TickFormat {
     }
 }
 
-/// The label of a log-axis tick: decades only (`1e-3`, or `1 ms` with a unit), empty elsewhere.
-fn log_label(v: f64, unit: &str) -> String {
-    if !(v > 0.0) {
+/// The label of a log-axis tick: the decades only (`1e-3`, `10`, or `10 ms` with a unit) when the
+/// axis spans two decades or more, else the 1-2-5 ticks; empty elsewhere, so labels never crowd.
+fn log_label(v: f64, unit: &str, decades_only: bool) -> String {
+    if !(v > 0.0 && v.is_finite()) {
         return String::new();
     }
-    let e = v.log10();
-    if (e - e.round()).abs() > 1e-9 {
+    let e = v.log10().floor();
+    let lead = v / 10f64.powf(e);
+    let near = |d: f64| (lead - d).abs() < 1e-6 * d;
+    let shown = if decades_only {
+        near(1.0) || near(10.0)
+    } else {
+        [1.0, 2.0, 5.0, 10.0].into_iter().any(near)
+    };
+    if !shown {
         return String::new();
     }
-    let e = e.round() as i32;
+    let e = v.log10().round() as i32;
+    if unit.is_empty() && (1e-3..1e4).contains(&v) {
+        // Plain decimals read best in this range.
+        return format!("{}", (v * 1e9).round() / 1e9);
+    }
+    let exp3 = (v.log10() + 1e-9).floor() as i32;
+    let exp3 = exp3.div_euclid(3) * 3;
+    let m = v / 10f64.powi(exp3);
+    let m = format!("{}", (m * 1e6).round() / 1e6);
     if !unit.is_empty() {
-        if let Some((e3, p)) = SI.iter().find(|(e3, _)| e - e3 >= 0 && e - e3 < 3) {
-            return format!("{} {p}{unit}", 10i64.pow((e - e3) as u32));
+        if let Some((_, p)) = SI.iter().find(|(e3, _)| *e3 == exp3) {
+            return format!("{m} {p}{unit}");
         }
     }
-    match e {
-        0 => "1".into(),
-        1 => "10".into(),
-        2 => "100".into(),
-        _ => format!("1e{e}"),
+    if exp3 == 0 {
+        m
+    } else if decades_only {
+        format!("1e{e}")
+    } else {
+        format!("{m}e{exp3}")
     }
 }
 
@@ -387,7 +412,9 @@ fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
         let w = 0.5 * x.0.abs().max(1e-12);
         x = (x.0 - w, x.1 + w);
     }
-    let (x0, x1) = panel.x_range.unwrap_or(x);
+    // A little room at both ends so end points and markers are not cut by the frame.
+    let pad = 0.02 * (x.1 - x.0);
+    let (x0, x1) = panel.x_range.unwrap_or((x.0 - pad, x.1 + pad));
     if let Some((a, b)) = panel.y_range {
         return (x0, x1, a, b);
     }
@@ -411,7 +438,7 @@ fn legend_position(l: Legend) -> SeriesLabelPosition {
         Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
         Legend::UpperRight => SeriesLabelPosition::UpperRight,
         Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
-        Legend::LowerRight => SeriesLabelPosition::LowerRight,
+        Legend::LowerRight | Legend::Right => SeriesLabelPosition::LowerRight,
     }
 }
 
@@ -457,6 +484,70 @@ macro_rules! glyph {
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel<'_>,
+) -> Result<(), String> {
+    if panel.legend == Legend::Right {
+        let w = area.dim_in_pixel().0 as i32;
+        let (plot_area, legend_area) = area.split_horizontally(w * 66 / 100);
+        draw_legend(&legend_area, &legend_entries(panel))?;
+        let inner = Panel {
+            legend: Legend::LowerRight,
+            ..panel.clone()
+        };
+        return draw_chart(&plot_area, &inner, false);
+    }
+    draw_chart(area, panel, true)
+}
+
+/// One legend entry: label, colour, dashed, with a line, marker.
+type Entry = (String, RGBColor, bool, bool, Marker);
+
+fn legend_entries(panel: &Panel<'_>) -> Vec<Entry> {
+    let mut out: Vec<Entry> = Vec::new();
+    for s in &panel.series {
+        if !s.label.is_empty() {
+            out.push((s.label.clone(), color(s.color), s.dashed, !s.no_line, s.marker));
+        }
+    }
+    for l in &panel.lines {
+        out.push((l.label.clone(), color(l.color), false, true, Marker::None));
+    }
+    for r in &panel.solid_rules {
+        out.push((r.label.clone(), color(r.color), false, true, Marker::None));
+    }
+    for r in &panel.rules {
+        out.push((r.label.clone(), color(r.color), true, true, Marker::None));
+    }
+    if let Some((_, label)) = &panel.marker {
+        out.push((label.clone(), RGBColor(90, 90, 90), true, true, Marker::None));
+    }
+    out
+}
+
+/// A legend drawn in its own area (beside the plot), entries from the top.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+) -> Result<(), String> {
+    use plotters::style::text_anchor::{HPos, Pos, VPos};
+    let font = ("sans-serif", 13)
+        .into_font()
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    for (i, (label, c, dashed, line, marker)) in entries.iter().enumerate() {
+        let y = 52 + 20 * i as i32;
+        let (c, dashed, line, marker) = (*c, *dashed, *line, *marker);
+        area.draw(&glyph!(6, y, c, dashed, line, marker))
+            .map_err(|e| e.to_string())?;
+        area.draw(&Text::new(label.clone(), (34, y), font.clone()))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn draw_chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel<'_>,
+    with_legend: bool,
 ) -> Result<(), String> {
     let (x0, x1, y0, y1) = range(panel);
     let xf = TickFormat::new(x0, x1, panel.x_kind, &panel.x_unit);
@@ -609,6 +700,7 @@ fn draw_panel<DB: DrawingBackend>(
                     .label(label.as_str())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c));
             }
+            if with_legend {
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.9))
@@ -618,17 +710,19 @@ fn draw_panel<DB: DrawingBackend>(
                 .position(legend_position(panel.legend))
                 .draw()
                 .map_err(|e| e.to_string())?;
+            }
         }};
     }
     if panel.log_y {
         let unit = panel.y_unit.clone();
-        // Under two decades the decades alone are too few labels: label every tick.
-        let few = y1 / y0 < 100.0;
+        // Under two decades the decades alone are too few labels: the 1-2-5 ticks then.
+        let decades_only = y1 / y0 >= 100.0;
+        let _ = &yf;
         body!(
             builder
                 .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
                 .map_err(|e| e.to_string())?,
-            |v: &f64| if few { yf.label(*v) } else { log_label(*v, &unit) }
+            |v: &f64| log_label(*v, &unit, decades_only)
         );
     } else {
         body!(
@@ -847,10 +941,19 @@ mod tests {
         let f = TickFormat::new(1.0, 1.5, AxisKind::Linear, "");
         assert_eq!(f.label(1.05), "1.05");
         assert_eq!(f.label(1.1), "1.10");
-        assert_eq!(log_label(1e-3, ""), "1e-3");
-        assert_eq!(log_label(2e-3, ""), "");
-        assert_eq!(log_label(10.0, ""), "10");
-        assert_eq!(log_label(1e-2, "s"), "10 ms");
+        assert_eq!(f.label(0.0), "0");
+        assert_eq!(log_label(1e-3, "", true), "0.001");
+        assert_eq!(log_label(1e-4, "", true), "1e-4");
+        assert_eq!(log_label(2e-3, "", true), "");
+        assert_eq!(log_label(10.0, "", true), "10");
+        assert_eq!(log_label(1e-2, "s", true), "10 ms");
+        // Under two decades: the 1-2-5 ticks.
+        assert_eq!(log_label(200.0, "", false), "200");
+        assert_eq!(log_label(300.0, "", false), "");
+        assert_eq!(log_label(2000.0, "", false), "2000");
+        assert_eq!(log_label(0.5, "", false), "0.5");
+        assert_eq!(log_label(2e4, "", false), "20e3");
+        assert_eq!(log_label(1e-6, "", true), "1e-6");
     }
 
     #[test]

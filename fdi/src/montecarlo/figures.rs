@@ -23,6 +23,7 @@ use super::rows::RunRow;
 use super::summary::{StudySummary, ThresholdStats, roc};
 use crate::error::AppError;
 use crate::plot::{self, AxisKind, HeatMap, Legend, Marker, Panel, Series};
+use crate::scenario::ScenarioFile;
 use crate::sim::RunKind;
 
 /// A swept key and value as a legend reads: `R × 1.05` for a factor key (`fault.R.factor`,
@@ -160,9 +161,17 @@ fn rate_panel(title: String, x_label: String, y_label: &str, series: Vec<Series>
         series,
         y_kind: AxisKind::Rate,
         y_range: Some((-0.02, 1.02)),
-        legend: Legend::LowerRight,
+        legend: Legend::Right,
         ..Default::default()
     }
+}
+
+/// The detection horizon of the study's scenario, s.
+fn horizon_s(summary: &StudySummary) -> Option<f64> {
+    serde_json::from_value::<ScenarioFile>(summary.scenario.clone())
+        .ok()
+        .map(|f| f.tests.horizon)
+        .filter(|h| h.is_finite() && *h > 0.0)
 }
 
 fn power_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), AppError> {
@@ -247,14 +256,10 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
     let n_points = summary.points.len();
     let mut panels = Vec::new();
     for (t, name) in study.layout.tests.iter().enumerate() {
-        let mut series = vec![Series {
-            label: "chance".into(),
-            x: vec![0.0, 1.0],
-            y: vec![0.0, 1.0],
-            color: usize::MAX,
-            dashed: true,
-            ..Default::default()
-        }];
+        // No chance diagonal: x (a false alarm anywhere in the monitoring period) and y (an alarm
+        // within the shorter horizon) count different windows, so a test that cannot see the
+        // fault lies below the diagonal (see docs/studies.md).
+        let mut series = Vec::new();
         for p in 0..n_points {
             let rows: Vec<&RunRow> = study.rows.iter().filter(|r| r.point == p).collect();
             let r = roc(&rows, t);
@@ -307,9 +312,9 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
             });
         }
         let mut panel = rate_panel(
-            format!("ROC of {name} from the per-run largest score (AUC with DeLong 95 %)"),
-            "P(false alarm per run) (null runs)".into(),
-            "detection probability (fault runs)",
+            format!("ROC of {name} from the per-run largest score (AUC, DeLong 95 %)"),
+            "P(false alarm per run): null runs, monitoring period".into(),
+            "detection probability within the horizon",
             series,
         );
         panel.x_kind = AxisKind::Rate;
@@ -323,6 +328,7 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
 fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), AppError> {
     let cal = has_calibration(summary);
     let which = if cal { "calibrated" } else { "nominal" };
+    let horizon = horizon_s(summary);
     let mut panels = Vec::new();
     for (t, name) in study.layout.tests.iter().enumerate() {
         let mut series = Vec::new();
@@ -339,16 +345,17 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
                 .collect();
             d.sort_by(f64::total_cmp);
             let n = fault.len().max(1) as f64;
-            // The empirical CDF starts at 0 at the shortest delay and steps up by 1/n per run.
-            let mut x = Vec::with_capacity(d.len() + 1);
-            let mut y = Vec::with_capacity(d.len() + 1);
-            if let Some(&first) = d.first() {
-                x.push(first);
-                y.push(0.0);
-            }
+            // The empirical CDF: 0 at delay 0, a step of 1/n per detected run, held to the end of
+            // the horizon (where it is the detection rate).
+            let mut x = vec![0.0];
+            let mut y = vec![0.0];
             for (i, v) in d.iter().enumerate() {
                 x.push(*v);
                 y.push((i + 1) as f64 / n);
+            }
+            if let Some(h) = horizon {
+                x.push(h);
+                y.push(d.len() as f64 / n);
             }
             series.push(Series {
                 label: point_label(summary, p),
@@ -366,6 +373,7 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
             series,
         );
         panel.x_unit = "s".into();
+        panel.x_range = horizon.map(|h| (0.0, h));
         panels.push(panel);
     }
     plot::save(&dir.join("delays"), &panels, 900, 400)?;
@@ -387,10 +395,12 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
             let get = |f: &dyn Fn(&ThresholdStats) -> Option<f64>| -> Vec<f64> {
                 pts.iter().map(|p| f(p.1).unwrap_or(f64::NAN)).collect()
             };
+            // Delays are ≥ 0: a Student-t band that reaches below 0 (few, skewed delays) is drawn
+            // from 0; summary.json keeps the interval as computed.
             let band = |f: &dyn Fn(&ThresholdStats) -> Option<[f64; 2]>| {
                 (
                     pts.iter()
-                        .map(|p| f(p.1).map(|c| c[0]).unwrap_or(f64::NAN))
+                        .map(|p| f(p.1).map(|c| c[0].max(0.0)).unwrap_or(f64::NAN))
                         .collect(),
                     pts.iter()
                         .map(|p| f(p.1).map(|c| c[1]).unwrap_or(f64::NAN))
@@ -424,7 +434,7 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
         y_label: "delay after the fault (detected runs)".into(),
         series,
         y_unit: "s".into(),
-        legend: Legend::UpperRight,
+        legend: Legend::Right,
         ..Default::default()
     };
     plot::save(
