@@ -554,7 +554,10 @@ fn draw_chart<DB: DrawingBackend>(
     let yf = TickFormat::new(y0, y1, panel.y_kind, &panel.y_unit);
     let mut builder = ChartBuilder::on(area);
     builder
-        .caption(&panel.title, ("sans-serif", 19))
+        .caption(
+            &panel.title,
+            ("sans-serif", if with_legend { 19 } else { 16 }),
+        )
         .margin(14)
         .x_label_area_size(46)
         .y_label_area_size(84);

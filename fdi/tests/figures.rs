@@ -284,11 +284,14 @@ fn warnings_of(stderr: &[u8]) -> Vec<String> {
 #[test]
 fn the_calibration_warning_fires_when_the_runs_cannot_resolve_the_target() {
     let d = tempfile::tempdir().unwrap();
-    let mc = |name: &str, cal: &str| {
+    let mc = |name: &str, cal: &str, mode: &str| {
         let sc = write(
             d.path(),
             &format!("{name}.toml"),
-            &format!("[run]\nduration = 1.6\n[tests]\nenabled = [\"chi2\"]\n{cal}"),
+            &format!(
+                "[run]\nduration = 1.6\n[tests]\nenabled = [\"chi2\"]\n{cal}\
+                 [tests.chi2]\nmode = \"{mode}\"\n"
+            ),
         );
         let out = d.path().join(name);
         let o = ok(&[
@@ -306,7 +309,7 @@ fn the_calibration_warning_fires_when_the_runs_cannot_resolve_the_target() {
         (warnings_of(&o.stderr), s)
     };
     // 10 runs for a per-run target of 0.1 (the study default target): one run expected beyond.
-    let (w, s) = mc("ten", "calibration_runs = 10\ncalibration_rate = 0.1\n");
+    let (w, s) = mc("ten", "calibration_runs = 10\ncalibration_rate = 0.1\n", "upper");
     assert_eq!(w.len(), 1, "{w:?}");
     for needle in ["calibration_runs = 10", "0.1", "±87 %", "142 calibration runs", "898"] {
         assert!(w[0].contains(needle), "`{needle}` not in {}", w[0]);
@@ -319,14 +322,30 @@ fn the_calibration_warning_fires_when_the_runs_cannot_resolve_the_target() {
     assert!(c["warning"].is_string());
     assert_eq!(s["warnings"].as_array().unwrap().len(), 1);
     // A per-run target of 0.5 from 16 runs: ±24 % (< 25 %), no warning.
-    let (w, s) = mc("enough", "calibration_runs = 16\ncalibration_rate = 0.5\n");
+    let (w, s) = mc(
+        "enough",
+        "calibration_runs = 16\ncalibration_rate = 0.5\n",
+        "upper",
+    );
     assert!(w.is_empty(), "{w:?}");
     assert!(s["calibration"]["warning"].is_null());
     assert!(s["warnings"].as_array().unwrap().is_empty());
+    // A two-sided region splits the target: 0.25 per side from 16 runs is ±41 %, a warning; 46
+    // runs give ±25 % (0.75/(0.25·0.0625) − 2).
+    let (w, s) = mc(
+        "split",
+        "calibration_runs = 16\ncalibration_rate = 0.5\n",
+        "two_sided",
+    );
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].contains("±41 %") && w[0].contains("split 0.25"), "{}", w[0]);
+    assert_eq!(s["calibration"]["tail"], 0.25);
+    assert_eq!(s["calibration"]["runs_needed"]["25%"], 46);
     // A per-sample target counts the monitored samples: 3 runs resolve 0.1 easily.
     let (w, s) = mc(
         "samples",
         "calibration_runs = 3\ncalibration_target = \"per_sample\"\n",
+        "two_sided",
     );
     assert!(w.is_empty(), "{w:?}");
     assert_eq!(s["calibration"]["target"], "per_sample");

@@ -180,10 +180,9 @@ fn power_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(),
     let key = &summary.sweep_keys[0];
     let mut panels = vec![rate_panel(
         if cal {
-            "Power curve at the calibrated thresholds (Clopper–Pearson 95 % bands)".into()
+            "Power curve: calibrated thresholds, 95 % Clopper–Pearson bands".into()
         } else {
-            "Power curve at the nominal thresholds (study not calibrated; Clopper–Pearson 95 %)"
-                .into()
+            "Power curve: nominal thresholds (not calibrated), 95 % Clopper–Pearson".into()
         },
         key_label(key),
         "detection probability (fault runs)",
@@ -191,13 +190,13 @@ fn power_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(),
     )];
     if cal && plot::options().nominal_panel {
         panels.push(rate_panel(
-            "Power curve at the nominal thresholds (dashed; Clopper–Pearson 95 % bands)".into(),
+            "Power curve: nominal thresholds (dashed), 95 % Clopper–Pearson".into(),
             key_label(key),
             "detection probability (fault runs)",
             power_curves(summary, tests, false),
         ));
     }
-    plot::save(&dir.join("detection_vs_sweep"), &panels, 900, 460)?;
+    plot::save(&dir.join("detection_vs_sweep"), &panels, 1000, 460)?;
     if summary.sweep_keys.len() == 2 {
         let k1 = &summary.sweep_keys[1];
         let mut xs: Vec<f64> = summary.points.iter().map(|p| p.values[0]).collect();
@@ -312,7 +311,7 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
             });
         }
         let mut panel = rate_panel(
-            format!("ROC of {name} from the per-run largest score (AUC, DeLong 95 %)"),
+            format!("ROC of {name}: per-run largest score, AUC with DeLong 95 %"),
             "P(false alarm per run): null runs, monitoring period".into(),
             "detection probability within the horizon",
             series,
@@ -321,7 +320,7 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
         panel.x_range = Some((-0.02, 1.02));
         panels.push(panel);
     }
-    plot::save(&dir.join("roc"), &panels, 900, 480)?;
+    plot::save(&dir.join("roc"), &panels, 1000, 460)?;
     Ok(())
 }
 
@@ -367,7 +366,7 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
             });
         }
         let mut panel = rate_panel(
-            format!("{name}: detection delay at the {which} thresholds"),
+            format!("{name}: detection delay, {which} thresholds"),
             "delay after the fault".into(),
             "fraction of fault runs detected",
             series,
@@ -376,7 +375,7 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
         panel.x_range = horizon.map(|h| (0.0, h));
         panels.push(panel);
     }
-    plot::save(&dir.join("delays"), &panels, 900, 400)?;
+    plot::save(&dir.join("delays"), &panels, 1000, 400)?;
 
     if summary.sweep_keys.is_empty() {
         return Ok(());
@@ -441,17 +440,15 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
         &dir.join("delay_vs_sweep"),
         &[
             panel(
-                format!("Mean detection delay at the {which} thresholds (Student-t 95 %)"),
+                format!("Mean delay, {which} thresholds (Student-t 95 %)"),
                 mean,
             ),
             panel(
-                format!(
-                    "Median detection delay at the {which} thresholds (order-statistic 95 %)"
-                ),
+                format!("Median delay, {which} thresholds (order-statistic 95 %)"),
                 median,
             ),
         ],
-        900,
+        1000,
         400,
     )?;
     Ok(())

@@ -63,7 +63,9 @@ impl Default for Conventions {
                 .into(),
             auc: "area under the ROC of the per-run largest exceedance scores (fault runs within \
                   the horizon vs null runs after the reference window), ties count 1/2; interval: \
-                  DeLong variance, normal 95 %, clipped to [0, 1]"
+                  DeLong variance, normal 95 %, clipped to [0, 1]; the null window (monitoring \
+                  period) is longer than the horizon, so a fault the test cannot see gives an AUC \
+                  below 1/2 (about horizon/(horizon + monitoring period) for independent maxima)"
                 .into(),
             delay_intervals: "mean: Student-t 95 %; median: distribution-free order-statistic 95 %"
                 .into(),
@@ -145,7 +147,10 @@ pub struct CalibrationCheck {
     /// Values the threshold is a quantile of: runs (per run) or runs × monitored samples per run
     /// (per sample; optimistic, since samples within a run are correlated).
     pub values: u64,
-    /// Values expected beyond the threshold (values × rate).
+    /// Tail probability each bound is calibrated to: the rate, or half of it when a test's
+    /// region is two-sided (the target is split between the tails).
+    pub tail: f64,
+    /// Values expected beyond a bound (values × tail).
     pub expected_beyond: f64,
     /// Relative standard deviation of the false-alarm rate the threshold achieves.
     pub relative_sd: f64,
@@ -356,10 +361,16 @@ pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppE
         CalibrationTarget::PerSample => (runs.saturating_mul(per_run), per_run),
     };
     let rate = t.calibration_rate;
-    let res = quantile_resolution(values, rate, CALIBRATION_WARN_RELATIVE_SD)?;
+    let two_sided = study.meta.thresholds.iter().any(|m| {
+        m.values()
+            .flatten()
+            .any(|r| r.lower.0.is_finite() && r.upper.0.is_finite())
+    });
+    let tail = if two_sided { 0.5 * rate } else { rate };
+    let res = quantile_resolution(values, tail, CALIBRATION_WARN_RELATIVE_SD)?;
     let mut runs_needed = BTreeMap::new();
     for r in CALIBRATION_PRECISIONS {
-        let need = quantile_resolution(values, rate, r)?.needed;
+        let need = quantile_resolution(values, tail, r)?.needed;
         runs_needed.insert(format!("{}%", (r * 100.0).round()), need.div_ceil(unit));
     }
     let warning = (res.relative_sd > CALIBRATION_WARN_RELATIVE_SD).then(|| {
@@ -368,11 +379,16 @@ pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppE
             CalibrationTarget::PerSample => "per-sample false-alarm target",
         };
         let need = |k: &str| runs_needed.get(k).copied().unwrap_or(0);
+        let split = if two_sided {
+            format!(" (split {tail} per side of a two-sided region)")
+        } else {
+            String::new()
+        };
         format!(
             "tests.calibration_runs = {runs} cannot resolve the {what} tests.calibration_rate = \
-             {rate}: about {:.1} of {values} calibration values lie beyond the threshold, so the \
-             false-alarm rate it achieves is uncertain by ±{:.0} % (relative standard deviation); \
-             {} calibration runs give ±25 %, {} give ±10 %",
+             {rate}{split}: about {:.1} of {values} calibration values lie beyond a threshold, so \
+             the false-alarm rate it achieves is uncertain by ±{:.0} % (relative standard \
+             deviation); {} calibration runs give ±25 %, {} give ±10 %",
             res.expected_beyond,
             100.0 * res.relative_sd,
             need("25%"),
@@ -384,6 +400,7 @@ pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppE
         rate,
         runs,
         values,
+        tail,
         expected_beyond: res.expected_beyond,
         relative_sd: res.relative_sd,
         runs_needed,
