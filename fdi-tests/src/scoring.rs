@@ -315,14 +315,34 @@ mod tests {
         assert_eq!(a.auc, 0.75);
         assert!((a.variance - 0.125).abs() < 1e-15);
         // z_0.975 = 1.959963984540054 (scipy 1.17.1 norm.ppf(0.975)).
-        assert!((a.interval.low - (0.75 - 1.959963984540054 * 0.125f64.sqrt()).max(0.0)).abs() < 1e-12);
+        assert!(
+            (a.interval.low - (0.75 - 1.959963984540054 * 0.125f64.sqrt()).max(0.0)).abs() < 1e-12
+        );
         assert_eq!(a.interval.high, 1.0);
         // A tie counts one half: fault [1, 1], null [1, 0]: pairs ½, 1, ½, 1 → 3/4.
-        assert_eq!(auc_delong(&[1.0, 1.0], &[1.0, 0.0], 0.95).unwrap().unwrap().auc, 0.75);
+        assert_eq!(
+            auc_delong(&[1.0, 1.0], &[1.0, 0.0], 0.95)
+                .unwrap()
+                .unwrap()
+                .auc,
+            0.75
+        );
         // Perfect separation, too few runs, NaN as the lowest score.
-        assert_eq!(auc_delong(&[5.0, 6.0], &[1.0, 2.0], 0.95).unwrap().unwrap().auc, 1.0);
+        assert_eq!(
+            auc_delong(&[5.0, 6.0], &[1.0, 2.0], 0.95)
+                .unwrap()
+                .unwrap()
+                .auc,
+            1.0
+        );
         assert!(auc_delong(&[5.0], &[1.0, 2.0], 0.95).unwrap().is_none());
-        assert_eq!(auc_delong(&[f64::NAN, 3.0], &[1.0, 2.0], 0.95).unwrap().unwrap().auc, 0.5);
+        assert_eq!(
+            auc_delong(&[f64::NAN, 3.0], &[1.0, 2.0], 0.95)
+                .unwrap()
+                .unwrap()
+                .auc,
+            0.5
+        );
         assert!(auc_delong(&[1.0, 2.0], &[1.0, 2.0], 1.0).is_err());
     }
 
@@ -331,7 +351,10 @@ mod tests {
         let f = normals(3, 40, 0.7);
         let n = normals(4, 30, 0.0);
         let r = roc_points(&f, &n);
-        let area: f64 = r.windows(2).map(|w| (w[0].0 - w[1].0) * 0.5 * (w[0].1 + w[1].1)).sum();
+        let area: f64 = r
+            .windows(2)
+            .map(|w| (w[0].0 - w[1].0) * 0.5 * (w[0].1 + w[1].1))
+            .sum();
         let a = auc_delong(&f, &n, 0.95).unwrap().unwrap();
         assert!((a.auc - area).abs() < 1e-12, "{} vs {area}", a.auc);
     }
@@ -353,7 +376,11 @@ mod tests {
         assert!(b.interval.contains(0.5), "{b:?}");
         assert!((b.auc - 0.5).abs() < 0.07, "{b:?}");
         let exact = (m + n + 1) as f64 / (12.0 * m as f64 * n as f64);
-        assert!((b.variance / exact - 1.0).abs() < 0.25, "{} vs {exact}", b.variance);
+        assert!(
+            (b.variance / exact - 1.0).abs() < 0.25,
+            "{} vs {exact}",
+            b.variance
+        );
     }
 
     #[test]

@@ -353,10 +353,8 @@ fn log_label(v: f64, unit: &str, decades_only: bool) -> String {
     let exp3 = exp3.div_euclid(3) * 3;
     let m = v / 10f64.powi(exp3);
     let m = format!("{}", (m * 1e6).round() / 1e6);
-    if !unit.is_empty() {
-        if let Some((_, p)) = SI.iter().find(|(e3, _)| *e3 == exp3) {
-            return format!("{m} {p}{unit}");
-        }
+    if let Some((_, p)) = SI.iter().find(|(e3, _)| !unit.is_empty() && *e3 == exp3) {
+        return format!("{m} {p}{unit}");
     }
     if exp3 == 0 {
         m
@@ -460,13 +458,23 @@ fn step_points(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
 macro_rules! glyph {
     ($x:expr, $y:expr, $c:expr, $dashed:expr, $line:expr, $marker:expr) => {{
         let c: RGBColor = $c;
-        let line_style = if $line { c.stroke_width(2) } else { c.mix(0.0).stroke_width(0) };
+        let line_style = if $line {
+            c.stroke_width(2)
+        } else {
+            c.mix(0.0).stroke_width(0)
+        };
         let (s1, s2) = if $dashed {
             (vec![(0, 0), (8, 0)], vec![(14, 0), (22, 0)])
         } else {
             (vec![(0, 0), (22, 0)], vec![(22, 0), (22, 0)])
         };
-        let shown = |m: Marker| if $marker == m { c.filled() } else { c.mix(0.0).filled() };
+        let shown = |m: Marker| {
+            if $marker == m {
+                c.filled()
+            } else {
+                c.mix(0.0).filled()
+            }
+        };
         let square = if $marker == Marker::Square {
             c.stroke_width(2)
         } else {
@@ -505,7 +513,13 @@ fn legend_entries(panel: &Panel<'_>) -> Vec<Entry> {
     let mut out: Vec<Entry> = Vec::new();
     for s in &panel.series {
         if !s.label.is_empty() {
-            out.push((s.label.clone(), color(s.color), s.dashed, !s.no_line, s.marker));
+            out.push((
+                s.label.clone(),
+                color(s.color),
+                s.dashed,
+                !s.no_line,
+                s.marker,
+            ));
         }
     }
     for l in &panel.lines {
@@ -518,7 +532,13 @@ fn legend_entries(panel: &Panel<'_>) -> Vec<Entry> {
         out.push((r.label.clone(), color(r.color), true, true, Marker::None));
     }
     if let Some((_, label)) = &panel.marker {
-        out.push((label.clone(), RGBColor(90, 90, 90), true, true, Marker::None));
+        out.push((
+            label.clone(),
+            RGBColor(90, 90, 90),
+            true,
+            true,
+            Marker::None,
+        ));
     }
     out
 }
@@ -605,13 +625,12 @@ fn draw_chart<DB: DrawingBackend>(
             }
             for s in &panel.series {
                 let c = color(s.color);
-                let mut pts: Vec<(f64, f64)> = s
-                    .x
-                    .iter()
-                    .zip(&s.y)
-                    .filter(|(a, b)| a.is_finite() && visible(**b))
-                    .map(|(a, b)| (*a, *b))
-                    .collect();
+                let mut pts: Vec<(f64, f64)> =
+                    s.x.iter()
+                        .zip(&s.y)
+                        .filter(|(a, b)| a.is_finite() && visible(**b))
+                        .map(|(a, b)| (*a, *b))
+                        .collect();
                 let raw = pts.clone();
                 if s.steps {
                     pts = step_points(&pts);
@@ -657,13 +676,12 @@ fn draw_chart<DB: DrawingBackend>(
             }
             for l in &panel.lines {
                 let c = color(l.color);
-                let pts: Vec<(f64, f64)> = l
-                    .x
-                    .iter()
-                    .zip(l.y)
-                    .filter(|(a, b)| a.is_finite() && visible(**b))
-                    .map(|(a, b)| (*a, *b))
-                    .collect();
+                let pts: Vec<(f64, f64)> =
+                    l.x.iter()
+                        .zip(l.y)
+                        .filter(|(a, b)| a.is_finite() && visible(**b))
+                        .map(|(a, b)| (*a, *b))
+                        .collect();
                 chart
                     .draw_series(LineSeries::new(pts, c.stroke_width(1)))
                     .map_err(|e| e.to_string())?
@@ -704,15 +722,15 @@ fn draw_chart<DB: DrawingBackend>(
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c));
             }
             if with_legend {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK.mix(0.3))
-                .label_font(("sans-serif", 13))
-                .legend_area_size(30)
-                .position(legend_position(panel.legend))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.9))
+                    .border_style(BLACK.mix(0.3))
+                    .label_font(("sans-serif", 13))
+                    .legend_area_size(30)
+                    .position(legend_position(panel.legend))
+                    .draw()
+                    .map_err(|e| e.to_string())?;
             }
         }};
     }
@@ -818,13 +836,12 @@ fn draw_heatmap<DB: DrawingBackend>(
                 .draw_series(std::iter::once(Text::new(
                     text,
                     (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)),
-                    ("sans-serif", 14)
-                        .into_font()
-                        .color(&ink)
-                        .pos(plotters::style::text_anchor::Pos::new(
+                    ("sans-serif", 14).into_font().color(&ink).pos(
+                        plotters::style::text_anchor::Pos::new(
                             plotters::style::text_anchor::HPos::Center,
                             plotters::style::text_anchor::VPos::Center,
-                        )),
+                        ),
+                    ),
                 )))
                 .map_err(|e| e.to_string())?;
         }
@@ -876,9 +893,11 @@ fn write_file(
     };
     let size = (width, panel_height * n.max(1) as u32);
     match fmt {
-        FigureFormat::Png => {
-            draw_all(BitMapBackend::new(&path, size).into_drawing_area(), &content).map_err(err)?
-        }
+        FigureFormat::Png => draw_all(
+            BitMapBackend::new(&path, size).into_drawing_area(),
+            &content,
+        )
+        .map_err(err)?,
         FigureFormat::Svg => {
             draw_all(SVGBackend::new(&path, size).into_drawing_area(), &content).map_err(err)?
         }

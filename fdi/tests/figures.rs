@@ -78,7 +78,10 @@ fn check_figures(dir: &Path, ext: &str) -> Vec<String> {
                     .descendants()
                     .filter(|n| n.tag_name().name() == "text")
                     .count();
-                assert!(drawn > 5 && texts > 5, "{name}: {drawn} shapes, {texts} texts");
+                assert!(
+                    drawn > 5 && texts > 5,
+                    "{name}: {drawn} shapes, {texts} texts"
+                );
             }
         }
     }
@@ -101,7 +104,11 @@ fn every_figure_command_writes_svg_when_asked_and_png_otherwise() {
         ),
     );
     for ext in ["svg", "png"] {
-        let fmt: &[&str] = if ext == "svg" { &["--format", "svg"] } else { &[] };
+        let fmt: &[&str] = if ext == "svg" {
+            &["--format", "svg"]
+        } else {
+            &[]
+        };
         let out = |name: &str| p.join(format!("{name}-{ext}"));
         let arg = |x: &Path| x.to_str().unwrap().to_string();
         let run = |args: Vec<String>| {
@@ -123,7 +130,12 @@ fn every_figure_command_writes_svg_when_asked_and_png_otherwise() {
         for f in ["fig3_input_gap", "fig7_chi2", "overview"] {
             assert!(names.contains(&format!("{f}.{ext}")), "{f} in {names:?}");
         }
-        run(vec!["run".into(), arg(&s), "--out".into(), arg(&out("run"))]);
+        run(vec![
+            "run".into(),
+            arg(&s),
+            "--out".into(),
+            arg(&out("run")),
+        ]);
         check_figures(&out("run"), ext);
         let traj = out("reproduce").join("trajectory.csv");
         run(vec![
@@ -195,7 +207,10 @@ fn wordlength_figure_follows_the_format() {
     fdi::plot::with_options(svg, || {
         fdi::wordlength::wordlength_with(&cfg, &out, true, false).unwrap()
     });
-    assert_eq!(check_figures(&out, "svg"), vec!["wordlength.svg".to_string()]);
+    assert_eq!(
+        check_figures(&out, "svg"),
+        vec!["wordlength.svg".to_string()]
+    );
     // The flag parses for the command.
     let o = ok(&["wordlength", "--help"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("--format"));
@@ -309,9 +324,19 @@ fn the_calibration_warning_fires_when_the_runs_cannot_resolve_the_target() {
         (warnings_of(&o.stderr), s)
     };
     // 10 runs for a per-run target of 0.1 (the study default target): one run expected beyond.
-    let (w, s) = mc("ten", "calibration_runs = 10\ncalibration_rate = 0.1\n", "upper");
+    let (w, s) = mc(
+        "ten",
+        "calibration_runs = 10\ncalibration_rate = 0.1\n",
+        "upper",
+    );
     assert_eq!(w.len(), 1, "{w:?}");
-    for needle in ["calibration_runs = 10", "0.1", "±87 %", "142 calibration runs", "898"] {
+    for needle in [
+        "calibration_runs = 10",
+        "0.1",
+        "±87 %",
+        "142 calibration runs",
+        "898",
+    ] {
         assert!(w[0].contains(needle), "`{needle}` not in {}", w[0]);
     }
     let c = &s["calibration"];
@@ -338,7 +363,11 @@ fn the_calibration_warning_fires_when_the_runs_cannot_resolve_the_target() {
         "two_sided",
     );
     assert_eq!(w.len(), 1, "{w:?}");
-    assert!(w[0].contains("±41 %") && w[0].contains("split 0.25"), "{}", w[0]);
+    assert!(
+        w[0].contains("±41 %") && w[0].contains("split 0.25"),
+        "{}",
+        w[0]
+    );
     assert_eq!(s["calibration"]["tail"], 0.25);
     assert_eq!(s["calibration"]["runs_needed"]["25%"], 46);
     // A per-sample target counts the monitored samples: 3 runs resolve 0.1 easily.

@@ -153,7 +153,12 @@ pub fn power_curves(summary: &StudySummary, tests: &[String], calibrated: bool) 
     out
 }
 
-fn rate_panel(title: String, x_label: String, y_label: &str, series: Vec<Series>) -> Panel<'static> {
+fn rate_panel(
+    title: String,
+    x_label: String,
+    y_label: &str,
+    series: Vec<Series>,
+) -> Panel<'static> {
     Panel {
         title,
         x_label,
@@ -266,12 +271,7 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
                 .tests
                 .get(name)
                 .and_then(|x| x.auc.as_ref())
-                .map(|a| {
-                    format!(
-                        ": AUC {:.3} [{:.3}, {:.3}]",
-                        a.value, a.ci95[0], a.ci95[1]
-                    )
-                })
+                .map(|a| format!(": AUC {:.3} [{:.3}, {:.3}]", a.value, a.ci95[0], a.ci95[1]))
                 .unwrap_or_default();
             series.push(Series {
                 label: format!("{}{auc}", point_label(summary, p)),
@@ -474,7 +474,10 @@ mod tests {
         assert_eq!(value_label("fault.R.factor", 1.05), "R × 1.05");
         assert_eq!(value_label("fault.R_factor", 1.5), "R × 1.5");
         assert_eq!(value_label("noise.std", 1e-6), "std = 0.000001");
-        assert_eq!(key_label("fault.L0.factor"), "fault size: L0 factor (fault.L0.factor)");
+        assert_eq!(
+            key_label("fault.L0.factor"),
+            "fault size: L0 factor (fault.L0.factor)"
+        );
         assert_eq!(key_label("noise.std"), "noise.std");
     }
 }

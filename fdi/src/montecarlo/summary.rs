@@ -344,7 +344,9 @@ pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppE
         return Ok(None);
     }
     let file: ScenarioFile = serde_json::from_value(study.meta.scenario.clone()).map_err(|e| {
-        AppError::Internal(format!("the study's scenario document does not read back: {e}"))
+        AppError::Internal(format!(
+            "the study's scenario document does not read back: {e}"
+        ))
     })?;
     let t = &file.tests;
     let runs = u64::from(t.calibration_runs);
