@@ -778,20 +778,24 @@ fn draw_heatmap<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     h: &HeatMap,
 ) -> Result<(), String> {
-    use plotters::coord::ranged1d::{IntoSegmentedCoord, SegmentValue};
     use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
-    let nx = h.x_ticks.len().max(1) as i32;
-    let ny = h.y_ticks.len().max(1) as i32;
+    // Cell i spans [i − ½, i + ½]; its tick (label) sits at the integer i.
+    let nx = h.x_ticks.len().max(1);
+    let ny = h.y_ticks.len().max(1);
     let mut chart = ChartBuilder::on(area)
         .caption(&h.title, ("sans-serif", 19))
         .margin(14)
         .x_label_area_size(46)
         .y_label_area_size(84)
-        .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented())
+        .build_cartesian_2d(-0.5..nx as f64 - 0.5, -0.5..ny as f64 - 0.5)
         .map_err(|e| e.to_string())?;
-    let tick = |ticks: &[String], v: &SegmentValue<i32>| match v {
-        SegmentValue::CenterOf(i) => ticks.get(*i as usize).cloned().unwrap_or_default(),
-        _ => String::new(),
+    let tick = |ticks: &[String], v: f64| -> String {
+        let i = v.round();
+        if (v - i).abs() < 1e-9 && i >= 0.0 {
+            ticks.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
     };
     chart
         .configure_mesh()
@@ -800,13 +804,15 @@ fn draw_heatmap<DB: DrawingBackend>(
         .y_desc(h.y_label.as_str())
         .label_style(("sans-serif", 13))
         .axis_desc_style(("sans-serif", 14))
-        .x_label_formatter(&|v| tick(&h.x_ticks, v))
-        .y_label_formatter(&|v| tick(&h.y_ticks, v))
+        .x_labels(nx.min(12))
+        .y_labels(ny.min(12))
+        .x_label_formatter(&|v| tick(&h.x_ticks, *v))
+        .y_label_formatter(&|v| tick(&h.y_ticks, *v))
         .draw()
         .map_err(|e| e.to_string())?;
     for (iy, row) in h.values.iter().enumerate() {
         for (ix, &v) in row.iter().enumerate() {
-            let (x, y) = (ix as i32, iy as i32);
+            let (x, y) = (ix as f64, iy as f64);
             let fill = if v.is_finite() {
                 ViridisRGB.get_color(v.clamp(0.0, 1.0) as f32)
             } else {
@@ -814,10 +820,7 @@ fn draw_heatmap<DB: DrawingBackend>(
             };
             chart
                 .draw_series(std::iter::once(Rectangle::new(
-                    [
-                        (SegmentValue::Exact(x), SegmentValue::Exact(y)),
-                        (SegmentValue::Exact(x + 1), SegmentValue::Exact(y + 1)),
-                    ],
+                    [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
                     fill.filled(),
                 )))
                 .map_err(|e| e.to_string())?;
@@ -835,7 +838,7 @@ fn draw_heatmap<DB: DrawingBackend>(
             chart
                 .draw_series(std::iter::once(Text::new(
                     text,
-                    (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)),
+                    (x, y),
                     ("sans-serif", 14).into_font().color(&ink).pos(
                         plotters::style::text_anchor::Pos::new(
                             plotters::style::text_anchor::HPos::Center,
