@@ -167,8 +167,7 @@ pub fn merge(
     allow_mixed_versions: bool,
     force: bool,
 ) -> Result<(), AppError> {
-    let study = montecarlo::merge(dirs, allow_mixed_versions)?;
-    let s = montecarlo::write(&study, out, force)?;
+    let (s, _) = montecarlo::merge_into(dirs, allow_mixed_versions, out, force)?;
     warn(&s);
     print_study(&s)?;
     print(&format!(

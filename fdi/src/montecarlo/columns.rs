@@ -8,7 +8,7 @@
 //! order, so `fdi merge` streams the shards' rows into the merged `runs.csv` and into these
 //! columns without ever holding the rows: about 50 bytes per run and test plus 8 per estimate.
 
-use super::rows::{Layout, RunRow};
+use super::rows::{Layout, RunRow, TestRow};
 use crate::error::AppError;
 use crate::sim::RunKind;
 
@@ -31,6 +31,25 @@ pub struct TestColumns {
 }
 
 impl TestColumns {
+    /// Adds one run's result (calibration runs have no row and are ignored).
+    pub fn push(&mut self, kind: RunKind, t: &TestRow) {
+        match kind {
+            RunKind::Fault => {
+                self.fault_delay.push(t.first_alarm_s);
+                self.fault_delay_cal.push(t.first_alarm_s_cal);
+                self.fault_score.push(t.max_score);
+            }
+            RunKind::Null => {
+                self.null_score.push(t.max_score);
+                self.null_alarms.push((t.false_alarms, t.samples));
+                if let Some(fa) = t.false_alarms_cal {
+                    self.null_alarms_cal.push((fa, t.samples));
+                }
+            }
+            RunKind::Calibration => {}
+        }
+    }
+
     /// Fault-run delays under one threshold.
     pub fn delays(&self, calibrated: bool) -> &[f64] {
         if calibrated {
@@ -146,9 +165,7 @@ impl Columns {
             RunKind::Fault => {
                 p.fault_runs += 1;
                 for (c, t) in p.tests.iter_mut().zip(&r.tests) {
-                    c.fault_delay.push(t.first_alarm_s);
-                    c.fault_delay_cal.push(t.first_alarm_s_cal);
-                    c.fault_score.push(t.max_score);
+                    c.push(RunKind::Fault, t);
                 }
                 for (col, v) in p.model_before.iter_mut().zip(&r.model_before) {
                     col.push(*v);
@@ -169,11 +186,7 @@ impl Columns {
                     self.first_null_samples = r.tests.first().map(|t| t.samples);
                 }
                 for (c, t) in p.tests.iter_mut().zip(&r.tests) {
-                    c.null_score.push(t.max_score);
-                    c.null_alarms.push((t.false_alarms, t.samples));
-                    if let Some(fa) = t.false_alarms_cal {
-                        c.null_alarms_cal.push((fa, t.samples));
-                    }
+                    c.push(RunKind::Null, t);
                 }
             }
             RunKind::Calibration => {

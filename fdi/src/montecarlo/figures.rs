@@ -18,13 +18,12 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::Study;
-use super::rows::RunRow;
+use super::columns::Columns;
+use super::rows::Layout;
 use super::summary::{StudySummary, ThresholdStats, roc};
 use crate::error::AppError;
 use crate::plot::{self, AxisKind, HeatMap, Legend, Marker, Panel, Series};
 use crate::scenario::ScenarioFile;
-use crate::sim::RunKind;
 
 /// A swept key and value as a legend reads: `R × 1.05` for a factor key (`fault.R.factor`,
 /// `fault.R_factor`), `std = 1e-6` otherwise (the last part of the key).
@@ -179,9 +178,9 @@ fn horizon_s(summary: &StudySummary) -> Option<f64> {
         .filter(|h| h.is_finite() && *h > 0.0)
 }
 
-fn power_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), AppError> {
+fn power_figure(dir: &Path, layout: &Layout, summary: &StudySummary) -> Result<(), AppError> {
     let cal = has_calibration(summary);
-    let tests = &study.layout.tests;
+    let tests = &layout.tests;
     let key = &summary.sweep_keys[0];
     let mut panels = vec![rate_panel(
         if cal {
@@ -255,18 +254,22 @@ fn point_label(summary: &StudySummary, p: usize) -> String {
         .join(", ")
 }
 
-fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), AppError> {
+fn roc_figure(
+    dir: &Path,
+    layout: &Layout,
+    cols: &Columns,
+    summary: &StudySummary,
+) -> Result<(), AppError> {
     let cal = has_calibration(summary);
     let n_points = summary.points.len();
     let mut panels = Vec::new();
-    for (t, name) in study.layout.tests.iter().enumerate() {
+    for (t, name) in layout.tests.iter().enumerate() {
         // No chance diagonal: x (a false alarm anywhere in the monitoring period) and y (an alarm
         // within the shorter horizon) count different windows, so a test that cannot see the
         // fault lies below the diagonal (see docs/studies.md).
         let mut series = Vec::new();
         for p in 0..n_points {
-            let rows: Vec<&RunRow> = study.rows.iter().filter(|r| r.point == p).collect();
-            let r = roc(&rows, t);
+            let r = roc(&cols.points[p].tests[t]);
             let auc = summary.points[p]
                 .tests
                 .get(name)
@@ -324,24 +327,21 @@ fn roc_figure(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), A
     Ok(())
 }
 
-fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), AppError> {
+fn delay_figures(
+    dir: &Path,
+    layout: &Layout,
+    cols: &Columns,
+    summary: &StudySummary,
+) -> Result<(), AppError> {
     let cal = has_calibration(summary);
     let which = if cal { "calibrated" } else { "nominal" };
     let horizon = horizon_s(summary);
     let mut panels = Vec::new();
-    for (t, name) in study.layout.tests.iter().enumerate() {
+    for (t, name) in layout.tests.iter().enumerate() {
         let mut series = Vec::new();
         for p in 0..summary.points.len() {
-            let fault: Vec<&RunRow> = study
-                .rows
-                .iter()
-                .filter(|r| r.point == p && r.kind == RunKind::Fault)
-                .collect();
-            let mut d: Vec<f64> = fault
-                .iter()
-                .map(|r| r.tests[t].under(cal).0)
-                .filter(|x| x.is_finite())
-                .collect();
+            let fault = cols.points[p].tests[t].delays(cal);
+            let mut d: Vec<f64> = fault.iter().copied().filter(|x| x.is_finite()).collect();
             d.sort_by(f64::total_cmp);
             let n = fault.len().max(1) as f64;
             // The empirical CDF: 0 at delay 0, a step of 1/n per detected run, held to the end of
@@ -384,7 +384,7 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
     let key = &summary.sweep_keys[0];
     let mut mean = Vec::new();
     let mut median = Vec::new();
-    for (ti, name) in study.layout.tests.iter().enumerate() {
+    for (ti, name) in layout.tests.iter().enumerate() {
         for (gi, (suffix, ps)) in gs.iter().enumerate() {
             let pts: Vec<(f64, &ThresholdStats)> = ps
                 .iter()
@@ -456,11 +456,16 @@ fn delay_figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<()
 
 /// Writes the study's figures into `dir` (see the module docs for which), in the format in force
 /// ([`crate::plot::with_options`]).
-pub fn figures(dir: &Path, study: &Study, summary: &StudySummary) -> Result<(), AppError> {
-    roc_figure(dir, study, summary)?;
-    delay_figures(dir, study, summary)?;
+pub fn figures(
+    dir: &Path,
+    layout: &Layout,
+    cols: &Columns,
+    summary: &StudySummary,
+) -> Result<(), AppError> {
+    roc_figure(dir, layout, cols, summary)?;
+    delay_figures(dir, layout, cols, summary)?;
     if !summary.sweep_keys.is_empty() {
-        power_figure(dir, study, summary)?;
+        power_figure(dir, layout, summary)?;
     }
     Ok(())
 }

@@ -40,6 +40,7 @@ use crate::report::{PluginsUsed, Region};
 use crate::run::{plugins_used, scenario_json};
 use crate::sim::{RunKind, SimSource};
 
+pub use columns::Columns;
 pub use rows::{Layout, RunRow, TestRow};
 pub use summary::{StudySummary, ThresholdStats, threshold_stats};
 
@@ -382,12 +383,12 @@ pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result
     }
 }
 
-fn sweep_table(study: &Study, s: &StudySummary) -> String {
+fn sweep_table(layout: &Layout, s: &StudySummary) -> String {
     let mut out = String::from("point");
-    for k in &study.layout.keys {
+    for k in &layout.keys {
         write!(out, ",{k}").ok();
     }
-    for t in &study.layout.tests {
+    for t in &layout.tests {
         for th in ["nominal", "calibrated"] {
             write!(
                 out,
@@ -403,7 +404,7 @@ fn sweep_table(study: &Study, s: &StudySummary) -> String {
         for v in &pt.values {
             write!(out, ",{v}").ok();
         }
-        for t in &study.layout.tests {
+        for t in &layout.tests {
             let ts = &pt.tests[t];
             for x in [Some(&ts.nominal), ts.calibrated.as_ref()] {
                 match x {
@@ -434,7 +435,7 @@ fn json<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, AppError> {
 /// of an earlier set in `out` are removed; `force` writes into a non-empty `out` that holds no fdi
 /// outputs). Returns the summary.
 pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, AppError> {
-    let s = summary::summary(study)?;
+    let cols = Columns::of(&study.layout, study.meta.point_values.len(), &study.rows)?;
     let staged = Staged::new(out, force)?;
     let runs = staged.path("runs.csv");
     let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
@@ -447,7 +448,6 @@ pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, App
     .map_err(|e| AppError::Internal(format!("runs.csv: {e}")))?;
     w.into_inner()
         .map_err(|e| AppError::io(&runs, e.into_error()))?;
-    staged.write("summary.json", &json(&s, "summary.json")?)?;
     let shard = ShardFile {
         format: SHARD_FORMAT.into(),
         schema_version: summary::STUDY_SCHEMA_VERSION,
@@ -455,13 +455,91 @@ pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, App
         layout: study.layout.clone(),
         meta: study.meta.clone(),
     };
-    staged.write("shard.json", &json(&shard, "shard.json")?)?;
-    if !study.layout.keys.is_empty() {
-        staged.write("sweep.csv", sweep_table(study, &s).as_bytes())?;
-    }
-    figures::figures(&staged.path(""), study, &s)?;
+    let s = write_rest(&staged, &shard, &cols)?;
     staged.commit()?;
     Ok(s)
+}
+
+/// Everything of a study's output set but runs.csv, from its columns.
+fn write_rest(
+    staged: &Staged,
+    shard: &ShardFile,
+    cols: &Columns,
+) -> Result<StudySummary, AppError> {
+    let s = summary::summary_of(&shard.meta, &shard.layout, cols)?;
+    staged.write("summary.json", &json(&s, "summary.json")?)?;
+    staged.write("shard.json", &json(shard, "shard.json")?)?;
+    if !shard.layout.keys.is_empty() {
+        staged.write("sweep.csv", sweep_table(&shard.layout, &s).as_bytes())?;
+    }
+    figures::figures(&staged.path(""), &shard.layout, cols, &s)?;
+    Ok(s)
+}
+
+/// `fdi merge`: combines the shards in `dirs` ([`merge_rows`]) and writes the merged study into
+/// `out` as one output set — exactly the files an unsharded run writes — streaming: the rows go
+/// from the shards' runs.csv into the merged runs.csv and into the summary's columns
+/// ([`Columns`]), so memory holds the columns (about 50 bytes per run and test), not the rows.
+/// Returns the summary and the number of rows.
+pub fn merge_into(
+    dirs: &[PathBuf],
+    allow_mixed_versions: bool,
+    out: &Path,
+    force: bool,
+) -> Result<(StudySummary, u64), AppError> {
+    // Check the shards before anything is staged.
+    for d in dirs {
+        read_shard_file(d)?;
+    }
+    let staged = Staged::new(out, force)?;
+    let runs = staged.path("runs.csv");
+    type Writer<'a> = rows::RowWriter<'a, std::io::BufWriter<std::fs::File>>;
+    let mut state: Option<(ShardFile, Columns)> = None;
+    let mut writer: Option<Writer<'_>> = None;
+    let point_values: std::cell::OnceCell<Vec<Vec<f64>>> = std::cell::OnceCell::new();
+    let csv_err = |e: csv::Error| AppError::Internal(format!("{}: {e}", runs.display()));
+    let (merged, n) = merge_rows(dirs, allow_mixed_versions, |m, row| {
+        if state.is_none() {
+            let pv = point_values.get_or_init(|| m.meta.point_values.clone());
+            let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
+            writer = Some(
+                rows::RowWriter::new(std::io::BufWriter::new(file), &m.layout, pv)
+                    .map_err(csv_err)?,
+            );
+            state = Some((
+                m.clone(),
+                Columns::new(&m.layout, m.meta.point_values.len()),
+            ));
+        }
+        if let (Some(w), Some((_, cols))) = (writer.as_mut(), state.as_mut()) {
+            w.write(&row).map_err(csv_err)?;
+            cols.push(&row)?;
+        }
+        Ok(())
+    })?;
+    let cols = match state {
+        Some((_, cols)) => cols,
+        None => Columns::new(&merged.layout, merged.meta.point_values.len()),
+    };
+    let w = match writer {
+        Some(w) => w,
+        None => {
+            let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
+            rows::RowWriter::new(
+                std::io::BufWriter::new(file),
+                &merged.layout,
+                &merged.meta.point_values,
+            )
+            .map_err(csv_err)?
+        }
+    };
+    w.finish()
+        .map_err(csv_err)?
+        .into_inner()
+        .map_err(|e| AppError::io(&runs, e.into_error()))?;
+    let s = write_rest(&staged, &merged, &cols)?;
+    staged.commit()?;
+    Ok((s, n))
 }
 
 /// Reads a study directory written by [`write`].
@@ -658,7 +736,7 @@ fn differences(a: &ShardFile, b: &ShardFile, versions: bool) -> Vec<String> {
 /// This holds the merged rows in memory; [`merge_rows`] streams them.
 pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppError> {
     let mut rows = Vec::new();
-    let (shard, _) = merge_rows(dirs, allow_mixed_versions, |r| {
+    let (shard, _) = merge_rows(dirs, allow_mixed_versions, |_, r| {
         rows.push(r);
         Ok(())
     })?;
@@ -678,7 +756,7 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
 pub fn merge_rows(
     dirs: &[PathBuf],
     allow_mixed_versions: bool,
-    mut sink: impl FnMut(RunRow) -> Result<(), AppError>,
+    mut sink: impl FnMut(&ShardFile, RunRow) -> Result<(), AppError>,
 ) -> Result<(ShardFile, u64), AppError> {
     let all = || {
         dirs.iter()
@@ -773,6 +851,15 @@ pub fn merge_rows(
             message: missing.join("; "),
         });
     }
+    let mut versions: Vec<&str> = shards
+        .iter()
+        .map(|(_, s)| s.meta.fdi_version.as_str())
+        .collect();
+    versions.sort_unstable();
+    versions.dedup();
+    let mut merged = reference.clone();
+    merged.meta.fdi_version = versions.join(", ");
+    merged.shard = [0, 1];
     // Stream the rows: a k-way merge by (point, run, kind).
     let files: Vec<PathBuf> = shards.iter().map(|(d, _)| d.join("runs.csv")).collect();
     let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
@@ -857,7 +944,7 @@ pub fn merge_rows(
         }
         previous = Some(key);
         total += 1;
-        sink(row)?;
+        sink(&merged, row)?;
         advance(k, &mut readers, &mut heads, &mut heap)?;
     }
     for (k, (d, s)) in shards.iter().enumerate() {
@@ -880,15 +967,6 @@ pub fn merge_rows(
             "merged {total} runs, the study has {expected}"
         )));
     }
-    let mut versions: Vec<&str> = shards
-        .iter()
-        .map(|(_, s)| s.meta.fdi_version.as_str())
-        .collect();
-    versions.sort_unstable();
-    versions.dedup();
-    let mut merged = reference.clone();
-    merged.meta.fdi_version = versions.join(", ");
-    merged.shard = [0, 1];
     Ok((merged, total))
 }
 

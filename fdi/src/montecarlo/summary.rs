@@ -10,12 +10,12 @@ use serde::{Deserialize, Serialize};
 use fdi_tests::metrics::{DelayStats, clopper_pearson};
 use fdi_tests::scoring::{auc_delong, quantile_resolution, rate_over_runs_checked, roc_points};
 
-use super::rows::RunRow;
+use super::columns::{Columns, PointColumns, TestColumns};
+use super::rows::{Layout, RunRow};
 use super::{Study, StudyMeta};
 use crate::error::AppError;
 use crate::report::{Num, Region};
 use crate::scenario::{CalibrationTarget, ScenarioFile};
-use crate::sim::RunKind;
 
 /// Version of the `summary.json` layout of a study (3: AUC, delay intervals, calibration check).
 pub const STUDY_SCHEMA_VERSION: u32 = 3;
@@ -240,24 +240,33 @@ pub fn threshold_stats(
     calibrated: bool,
     confidence: f64,
 ) -> Result<ThresholdStats, AppError> {
-    let fault: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Fault).collect();
-    let nulls: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Null).collect();
+    let mut c = TestColumns::default();
+    for r in rows {
+        c.push(r.kind, &r.tests[t]);
+    }
+    column_stats(&c, calibrated, confidence)
+}
+
+/// [`threshold_stats`] of one test's columns ([`TestColumns`]): what `summary.json` reports.
+pub fn column_stats(
+    c: &TestColumns,
+    calibrated: bool,
+    confidence: f64,
+) -> Result<ThresholdStats, AppError> {
+    let fault = c.delays(calibrated);
     let mut delays = DelayStats::default();
     let pair = |i: fdi_tests::metrics::Interval| [i.low, i.high];
     let mut detected = 0u64;
-    for r in &fault {
-        let (d, _) = r.tests[t].under(calibrated);
+    for &d in fault {
         if d.is_finite() {
             detected += 1;
             delays.push(d);
         }
     }
-    let per_run: Vec<(f64, f64)> = nulls
+    let per_run: Vec<(f64, f64)> = c
+        .alarms(calibrated)
         .iter()
-        .filter_map(|r| {
-            let (_, fa) = r.tests[t].under(calibrated);
-            fa.map(|fa| (fa as f64, r.tests[t].samples as f64))
-        })
+        .map(|&(fa, n)| (fa as f64, n as f64))
         .collect();
     let any_fa = per_run.iter().filter(|(e, _)| *e > 0.0).count() as u64;
     let pooled = rate_over_runs_checked(&per_run, confidence)?;
@@ -301,29 +310,14 @@ fn mean_std(v: impl Iterator<Item = f64>) -> MeanStd {
     }
 }
 
-/// The per-run largest scores of test `t` in the runs of `kind`.
-fn scores(rows: &[&RunRow], t: usize, kind: RunKind) -> Vec<f64> {
-    rows.iter()
-        .filter(|r| r.kind == kind)
-        .map(|r| r.tests[t].max_score)
-        .collect()
+/// The ROC of one test from its per-run largest scores.
+pub fn roc(c: &TestColumns) -> Vec<(f64, f64)> {
+    roc_points(&c.fault_score, &c.null_score)
 }
 
-/// The ROC of test `t` from the per-run largest scores of `rows`.
-pub fn roc(rows: &[&RunRow], t: usize) -> Vec<(f64, f64)> {
-    roc_points(
-        &scores(rows, t, RunKind::Fault),
-        &scores(rows, t, RunKind::Null),
-    )
-}
-
-/// The AUC of test `t` from the per-run largest scores of `rows`, with its DeLong interval.
-pub fn auc(rows: &[&RunRow], t: usize, confidence: f64) -> Result<Option<AucSummary>, AppError> {
-    let a = auc_delong(
-        &scores(rows, t, RunKind::Fault),
-        &scores(rows, t, RunKind::Null),
-        confidence,
-    )?;
+/// The AUC of one test from its per-run largest scores, with its DeLong interval.
+pub fn auc(c: &TestColumns, confidence: f64) -> Result<Option<AucSummary>, AppError> {
+    let a = auc_delong(&c.fault_score, &c.null_score, confidence)?;
     Ok(a.map(|a| AucSummary {
         value: a.auc,
         ci95: [a.interval.low, a.interval.high],
@@ -334,16 +328,18 @@ pub fn auc(rows: &[&RunRow], t: usize, confidence: f64) -> Result<Option<AucSumm
 }
 
 /// The calibration check of a study: `None` when it was not calibrated.
-pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppError> {
-    let calibrated = study
-        .meta
+pub fn calibration_check(
+    meta: &StudyMeta,
+    cols: &Columns,
+) -> Result<Option<CalibrationCheck>, AppError> {
+    let calibrated = meta
         .thresholds
         .iter()
         .any(|t| t.values().any(|v| v.is_some()));
     if !calibrated {
         return Ok(None);
     }
-    let file: ScenarioFile = serde_json::from_value(study.meta.scenario.clone()).map_err(|e| {
+    let file: ScenarioFile = serde_json::from_value(meta.scenario.clone()).map_err(|e| {
         AppError::Internal(format!(
             "the study's scenario document does not read back: {e}"
         ))
@@ -351,19 +347,13 @@ pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppE
     let t = &file.tests;
     let runs = u64::from(t.calibration_runs);
     // Monitored samples of a fault-free run (calibration runs have the null runs' length).
-    let per_run = study
-        .rows
-        .iter()
-        .find(|r| r.kind == RunKind::Null)
-        .and_then(|r| r.tests.first())
-        .map(|x| x.samples.max(1))
-        .unwrap_or(1);
+    let per_run = cols.first_null_samples.map(|s| s.max(1)).unwrap_or(1);
     let (values, unit) = match t.calibration_target {
         CalibrationTarget::PerRun => (runs, 1),
         CalibrationTarget::PerSample => (runs.saturating_mul(per_run), per_run),
     };
     let rate = t.calibration_rate;
-    let two_sided = study.meta.thresholds.iter().any(|m| {
+    let two_sided = meta.thresholds.iter().any(|m| {
         m.values()
             .flatten()
             .any(|r| r.lower.0.is_finite() && r.upper.0.is_finite())
@@ -410,78 +400,78 @@ pub fn calibration_check(study: &Study) -> Result<Option<CalibrationCheck>, AppE
     }))
 }
 
-fn point_summary(study: &Study, p: usize) -> Result<PointSummary, AppError> {
-    let rows: Vec<&RunRow> = study.rows.iter().filter(|r| r.point == p).collect();
-    let l = &study.layout;
-    let has_cal = study
-        .meta
+fn point_summary(
+    meta: &StudyMeta,
+    layout: &Layout,
+    p: usize,
+    c: &PointColumns,
+) -> Result<PointSummary, AppError> {
+    let has_cal = meta
         .thresholds
         .get(p)
         .is_some_and(|t| t.values().any(|v| v.is_some()));
     let mut tests = BTreeMap::new();
-    for (t, name) in l.tests.iter().enumerate() {
+    for (tc, name) in c.tests.iter().zip(&layout.tests) {
         tests.insert(
             name.clone(),
             TestStudy {
-                nominal: threshold_stats(&rows, t, false, 0.95)?,
+                nominal: column_stats(tc, false, 0.95)?,
                 calibrated: if has_cal {
-                    Some(threshold_stats(&rows, t, true, 0.95)?)
+                    Some(column_stats(tc, true, 0.95)?)
                 } else {
                     None
                 },
-                roc: roc(&rows, t).into_iter().map(|(a, b)| [a, b]).collect(),
-                auc: auc(&rows, t, 0.95)?,
+                roc: roc(tc).into_iter().map(|(a, b)| [a, b]).collect(),
+                auc: auc(tc, 0.95)?,
             },
         );
     }
-    let fault: Vec<&&RunRow> = rows.iter().filter(|r| r.kind == RunKind::Fault).collect();
     let mut before = BTreeMap::new();
     let mut after = BTreeMap::new();
     let mut ratio = BTreeMap::new();
-    for (i, name) in l.model.iter().enumerate() {
-        before.insert(
-            name.clone(),
-            mean_std(fault.iter().map(|r| r.model_before[i])),
-        );
-        after.insert(
-            name.clone(),
-            mean_std(fault.iter().map(|r| r.model_after[i])),
-        );
+    for (i, name) in layout.model.iter().enumerate() {
+        before.insert(name.clone(), mean_std(c.model_before[i].iter().copied()));
+        after.insert(name.clone(), mean_std(c.model_after[i].iter().copied()));
     }
-    for (i, name) in l.physical.iter().enumerate() {
-        before.insert(
-            name.clone(),
-            mean_std(fault.iter().map(|r| r.physical_before[i])),
-        );
-        after.insert(
-            name.clone(),
-            mean_std(fault.iter().map(|r| r.physical_after[i])),
-        );
-        ratio.insert(
-            name.clone(),
-            mean_std(
-                fault
-                    .iter()
-                    .map(|r| r.physical_after[i] / r.physical_before[i]),
-            ),
-        );
+    for (i, name) in layout.physical.iter().enumerate() {
+        let (b, a) = (&c.physical_before[i], &c.physical_after[i]);
+        before.insert(name.clone(), mean_std(b.iter().copied()));
+        after.insert(name.clone(), mean_std(a.iter().copied()));
+        ratio.insert(name.clone(), mean_std(a.iter().zip(b).map(|(a, b)| a / b)));
     }
     Ok(PointSummary {
-        values: study.meta.point_values[p].clone(),
+        values: meta.point_values[p].clone(),
         tests,
         estimates: Estimates {
             before,
             after,
             physical_ratio: ratio,
         },
-        thresholds: study.meta.thresholds.get(p).cloned().unwrap_or_default(),
+        thresholds: meta.thresholds.get(p).cloned().unwrap_or_default(),
     })
 }
 
 /// The study's summary.
 pub fn summary(study: &Study) -> Result<StudySummary, AppError> {
-    let m: &StudyMeta = &study.meta;
-    let calibration = calibration_check(study)?;
+    let cols = Columns::of(&study.layout, study.meta.point_values.len(), &study.rows)?;
+    summary_of(&study.meta, &study.layout, &cols)
+}
+
+/// The summary of a study from its columns ([`Columns`], filled from the rows in study order):
+/// what [`summary`] computes, for callers that stream the rows (`fdi merge`).
+pub fn summary_of(
+    m: &StudyMeta,
+    layout: &Layout,
+    cols: &Columns,
+) -> Result<StudySummary, AppError> {
+    if cols.points.len() != m.point_values.len() {
+        return Err(AppError::Internal(format!(
+            "{} points of columns for a study of {}",
+            cols.points.len(),
+            m.point_values.len()
+        )));
+    }
+    let calibration = calibration_check(m, cols)?;
     let warnings = calibration
         .as_ref()
         .and_then(|c| c.warning.clone())
@@ -494,11 +484,14 @@ pub fn summary(study: &Study) -> Result<StudySummary, AppError> {
         runs: m.runs,
         seed: m.seed,
         conventions: Conventions::default(),
-        sweep_keys: study.layout.keys.clone(),
+        sweep_keys: layout.keys.clone(),
         calibration,
         warnings,
-        points: (0..m.point_values.len())
-            .map(|p| point_summary(study, p))
+        points: cols
+            .points
+            .iter()
+            .enumerate()
+            .map(|(p, c)| point_summary(m, layout, p, c))
             .collect::<Result<_, _>>()?,
     })
 }
