@@ -13,6 +13,7 @@
 #      study; deletes one shard and checks that `fdi merge` exits 2 naming it; then the failure path
 #      of the guide: one task fails, the merge job waits with `DependencyNeverSatisfied`, only that
 #      index is re-submitted (`--array=2`) and merged, and the result is again compared;
+#      before all that, a control: a bare `fdi` under `--export=NONE` must not be found;
 #   5. GNU parallel: runs the recipe on this machine only (`:` login) and checks it the same way.
 #
 # The only changes made to the guide's text (each must match exactly one line, or the test fails):
@@ -21,8 +22,9 @@
 #                `--array=0-3 --cpus-per-task=1 --mem=$SMOKE_MEM --time=00:10:00`
 #                (`#SBATCH --export=NONE` stays: the tasks see no PATH of ours);
 #   parallel:    `FDI=…`, `RUNS=…` as above, `HOSTS=…` → `2/:` (two jobs at a time, this machine).
-# The scenario `study.toml` is a short variant of the default scenario written below (0.4 s instead
-# of 3 s, calibrated), so that a debug binary runs the whole test in about a minute.
+# fdi montecarlo has no duration option, so the scenario `study.toml` is a short variant of the
+# default scenario written below (0.4 s instead of 3 s, two sweep points, calibrated per run), so that
+# a debug binary runs the whole test in well under a minute.
 #
 # Environment: FDI_BIN (default target/debug/fdi, or $CARGO_TARGET_DIR/debug/fdi; built with
 # `cargo build -p fdi` if absent), SMOKE_RUNS (default 40), SMOKE_KEEP=1 keeps the temporary
@@ -156,7 +158,7 @@ wait_for() {
 free_port() {
     local p
     for _ in $(seq 1 50); do
-        p=$((20000 + RANDOM % 20000))
+        p=$((10000 + RANDOM % 20000)) # below the ephemeral range
         [[ -z $(ss -Hltn "sport = :$p" 2>/dev/null) ]] && { echo "$p"; return; }
     done
     echo 0
