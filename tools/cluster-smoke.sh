@@ -340,6 +340,10 @@ terminal() { # all tasks of job $1 finished
     states=$(scontrol show job "$1" -o 2>/dev/null | grep -o 'JobState=[A-Z_]*' | sort -u) || return 1
     [[ -n $states ]] && ! grep -qE 'PENDING|RUNNING|CONFIGURING|COMPLETING|SUSPENDED' <<<"$states"
 }
+not_completed() { # the tasks of job $1 that did not end COMPLETED, as "index:STATE ..."
+    scontrol show job "$1" -o 2>/dev/null | grep -v 'JobState=COMPLETED' |
+        sed -n 's/.*ArrayTaskId=\([0-9]*\).*JobState=\([A-Z_]*\).*/\1:\2/p' | sort -n | tr '\n' ' '
+}
 submit() { # submit VAR DIR SBATCH-ARGS...: sbatch in DIR, the job id into VAR
     local var=$1 dir=$2 out
     shift 2
@@ -362,7 +366,14 @@ slurm_run() {
     submit jid "$W" "${ARRAY_OPTS[@]}" job.sh
     merge_job mjid "$W" "$jid"
     log "slurm: array job $jid (4 tasks), merge job $mjid (afterok:$jid)"
-    wait_for 300 "merge job $mjid to finish" terminal "$mjid" || return 1
+    wait_for 300 "array job $jid to finish" terminal "$jid" || return 1
+    local bad
+    bad=$(not_completed "$jid")
+    if [[ -n $bad ]]; then
+        fail "slurm: tasks of array job $jid did not complete: $bad; $(tail -q -n 3 "$W"/slurm-"$jid"_*.out 2>/dev/null | tr '\n' ' ')"
+        return 1
+    fi
+    wait_for 120 "merge job $mjid to finish" terminal "$mjid" || return 1
     local st
     st=$(job_field "$mjid" JobState)
     [[ $st == COMPLETED ]] || { fail "slurm: merge job $mjid ended $st"; return 1; }
@@ -382,8 +393,8 @@ slurm_failure_path() {
     log "slurm failure path: array job $jid with task 2 failing, merge job $mjid"
     wait_for 300 "array job $jid to finish" terminal "$jid" || return 1
     local failed
-    failed=$(scontrol show job "$jid" -o | grep 'JobState=FAILED' | grep -o 'ArrayTaskId=[0-9]*' | cut -d= -f2 | tr '\n' ' ')
-    [[ $failed == "2 " ]] || { fail "slurm failure path: failed tasks '$failed', expected '2'"; return 1; }
+    failed=$(not_completed "$jid")
+    [[ $failed == "2:FAILED " ]] || { fail "slurm failure path: tasks not completed '$failed', expected '2:FAILED'"; return 1; }
     never() { [[ $(job_field "$mjid" Reason) == DependencyNeverSatisfied ]]; }
     wait_for 60 "merge job $mjid to show DependencyNeverSatisfied (it is $(job_field "$mjid" JobState)/$(job_field "$mjid" Reason))" never ||
         return 1
@@ -394,7 +405,9 @@ slurm_failure_path() {
     submit jid2 "$W" --array=2 --cpus-per-task=1 --mem="$SMOKE_MEM" --time=00:10:00 job.sh
     merge_job mjid2 "$W" "$jid2"
     log "slurm failure path: re-submitted --array=2 as job $jid2, merge job $mjid2"
-    wait_for 300 "merge job $mjid2 to finish" terminal "$mjid2" || return 1
+    wait_for 300 "job $jid2 to finish" terminal "$jid2" || return 1
+    [[ -z $(not_completed "$jid2") ]] || { fail "slurm failure path: re-submitted task 2 ended $(not_completed "$jid2")"; return 1; }
+    wait_for 120 "merge job $mjid2 to finish" terminal "$mjid2" || return 1
     local st
     st=$(job_field "$mjid2" JobState)
     [[ $st == COMPLETED ]] || { fail "slurm failure path: merge job $mjid2 ended $st"; return 1; }
