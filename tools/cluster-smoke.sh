@@ -26,9 +26,10 @@
 # default scenario written below (0.4 s instead of 3 s, two sweep points, calibrated per run), so that
 # a debug binary runs the whole test in well under a minute.
 #
-# Environment: FDI_BIN (default target/debug/fdi, or $CARGO_TARGET_DIR/debug/fdi; built with
-# `cargo build -p fdi` if absent), SMOKE_RUNS (default 40), SMOKE_KEEP=1 keeps the temporary
-# directory. Prints PASS or FAIL with the reasons; exits non-zero on failure.
+# Environment: FDI_BIN (default: target/debug/fdi, or $CARGO_TARGET_DIR/debug/fdi, as `cargo test
+# --workspace` leaves it; built with `cargo build -p fdi` if absent), SMOKE_RUNS (default 40),
+# SMOKE_KEEP=1 keeps the temporary directory. Prints PASS or FAIL with the reasons; exits non-zero
+# on failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 REPO=$PWD
@@ -48,37 +49,6 @@ die() {
     exit 1
 }
 
-# ---------------------------------------------------------------------------------------------
-# 1. tools
-need_install=()
-for c in sbatch slurmctld slurmd munged mungekey parallel; do
-    command -v "$c" >/dev/null 2>&1 || need_install+=("$c")
-done
-if ((${#need_install[@]})); then
-    log "missing ${need_install[*]}: installing slurm-wlm munge parallel"
-    [[ $(id -u) == 0 ]] || die "need root to install slurm-wlm, munge and parallel (missing: ${need_install[*]})"
-    export DEBIAN_FRONTEND=noninteractive
-    pkgs=(slurm-wlm munge parallel)
-    if ! timeout 600 apt-get install -y --no-install-recommends "${pkgs[@]}" >/tmp/cluster-smoke-apt.log 2>&1; then
-        timeout 300 apt-get update >>/tmp/cluster-smoke-apt.log 2>&1 || true
-        timeout 600 apt-get install -y --no-install-recommends "${pkgs[@]}" >>/tmp/cluster-smoke-apt.log 2>&1 ||
-            { tail -20 /tmp/cluster-smoke-apt.log; die "apt-get install ${pkgs[*]} failed"; }
-    fi
-fi
-[[ $(id -u) == 0 ]] || die "slurmd must run as root here (SlurmdUser=root): run as root"
-
-# The binary under test, by absolute path (the job script runs with --export=NONE: no PATH).
-FDI_BIN=${FDI_BIN:-${CARGO_TARGET_DIR:-target}/debug/fdi}
-if [[ ! -x $FDI_BIN ]]; then
-    log "building fdi (cargo build -p fdi) for $FDI_BIN"
-    cargo build -p fdi --quiet
-fi
-[[ -x $FDI_BIN ]] || die "no fdi binary at $FDI_BIN (set FDI_BIN)"
-FDI=$(cd "$(dirname "$FDI_BIN")" && pwd)/$(basename "$FDI_BIN")
-log "fdi: $FDI ($("$FDI" --version 2>/dev/null | head -1))"
-
-# ---------------------------------------------------------------------------------------------
-# 2. the one-node cluster
 T=$(mktemp -d /tmp/fdi-cluster-smoke.XXXXXX)
 chmod 755 "$T"
 mkdir -p "$T"/{munge,state,spool,log,run}
@@ -140,6 +110,41 @@ stop_all() {
 }
 trap stop_all EXIT
 trap 'exit 130' INT TERM
+
+# ---------------------------------------------------------------------------------------------
+# 1. tools
+need_install=()
+for c in sbatch slurmctld slurmd munged mungekey parallel; do
+    command -v "$c" >/dev/null 2>&1 || need_install+=("$c")
+done
+if ((${#need_install[@]})); then
+    log "missing ${need_install[*]}: installing slurm-wlm munge parallel"
+    [[ $(id -u) == 0 ]] || die "need root to install slurm-wlm, munge and parallel (missing: ${need_install[*]})"
+    export DEBIAN_FRONTEND=noninteractive
+    pkgs=(slurm-wlm munge parallel)
+    if ! timeout 600 apt-get install -y --no-install-recommends "${pkgs[@]}" >"$T/log/apt.log" 2>&1; then
+        timeout 300 apt-get update >>"$T/log/apt.log" 2>&1 || true
+        timeout 600 apt-get install -y --no-install-recommends "${pkgs[@]}" >>"$T/log/apt.log" 2>&1 ||
+            { tail -20 "$T/log/apt.log"; die "apt-get install ${pkgs[*]} failed"; }
+    fi
+fi
+[[ $(id -u) == 0 ]] || die "slurmd must run as root here (SlurmdUser=root): run as root"
+
+# The binary under test, by absolute path (the job script runs with --export=NONE: no PATH).
+# Not given: the debug binary that `cargo test --workspace` left, built here only if absent.
+if [[ -z ${FDI_BIN:-} ]]; then
+    FDI_BIN=${CARGO_TARGET_DIR:-target}/debug/fdi
+    if [[ ! -x $FDI_BIN ]]; then
+        log "building fdi (cargo build -p fdi) for $FDI_BIN"
+        timeout 1800 cargo build -p fdi --quiet || die "cargo build -p fdi failed"
+    fi
+fi
+[[ -x $FDI_BIN ]] || die "no fdi binary at $FDI_BIN (FDI_BIN)"
+FDI=$(cd "$(dirname "$FDI_BIN")" && pwd)/$(basename "$FDI_BIN")
+log "fdi: $FDI ($("$FDI" --version 2>/dev/null | head -1))"
+
+# ---------------------------------------------------------------------------------------------
+# 2. the one-node cluster
 
 # wait_for SECONDS WHAT COMMAND...: polls COMMAND every 0.5 s until it succeeds.
 wait_for() {
