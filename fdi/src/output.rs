@@ -130,6 +130,18 @@ impl Staged {
         Ok(())
     }
 
+    /// Writes `value` as pretty JSON into the staging directory, streamed (no copy of the text in
+    /// memory).
+    pub fn write_json<T: serde::Serialize>(&self, name: &str, value: &T) -> Result<(), AppError> {
+        let p = self.path(name);
+        let f = fs::File::create(&p).map_err(|e| AppError::io(&p, e))?;
+        let mut w = std::io::BufWriter::new(f);
+        serde_json::to_writer_pretty(&mut w, value)
+            .map_err(|e| AppError::Internal(format!("{name}: {e}")))?;
+        w.flush().map_err(|e| AppError::io(&p, e))?;
+        Ok(())
+    }
+
     /// Writes the manifest and places the set in `target`: a new folder is renamed into place; in
     /// an existing one the files of the previous set (its manifest) that this set does not write
     /// are removed, then the new files and last the new manifest are moved in.

@@ -856,6 +856,35 @@ fn merge_names_the_shard_and_what_is_wrong() {
         &[&s0, &old, &s2],
         &["shard.json", "scenario_sha256", "edited"],
     );
+    // The merge streams the rows, so a damaged runs.csv is caught row by row, with its line: rows
+    // out of order (the shards are k-way merged by point, run, kind), a run of another shard.
+    let copy = |name: &str| {
+        let to = o(name);
+        std::fs::create_dir(&to).unwrap();
+        for f in std::fs::read_dir(&s1).unwrap() {
+            let f = f.unwrap();
+            std::fs::copy(f.path(), Path::new(&to).join(f.file_name())).unwrap();
+        }
+        Path::new(&to).join("runs.csv")
+    };
+    let swapped = copy("swapped");
+    let text = std::fs::read_to_string(&swapped).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    assert!(lines.len() >= 3, "header and two rows");
+    lines.swap(1, 2);
+    std::fs::write(&swapped, lines.join("\n") + "\n").unwrap();
+    let dir = swapped.parent().unwrap().to_str().unwrap().to_string();
+    refused(&[&s0, &dir, &s2], &["runs.csv", "line 3", "out of order"]);
+    let foreign = copy("foreign");
+    let text = std::fs::read_to_string(&foreign).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[1] = lines[1].replacen("0,1,", "0,2,", 1); // point 0, run 1 → run 2 (shard 2's)
+    std::fs::write(&foreign, lines.join("\n") + "\n").unwrap();
+    let dir = foreign.parent().unwrap().to_str().unwrap().to_string();
+    refused(
+        &[&s0, &dir, &s2],
+        &["line 2", "run 2 is not in shard 1 of 3"],
+    );
 }
 
 #[test]

@@ -426,10 +426,6 @@ fn sweep_table(layout: &Layout, s: &StudySummary) -> String {
     out
 }
 
-fn json<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, AppError> {
-    serde_json::to_vec_pretty(v).map_err(|e| AppError::Internal(format!("{what}: {e}")))
-}
-
 /// Writes a study into `out` atomically: runs.csv, summary.json, shard.json (for `merge`),
 /// sweep.csv (with a sweep) and the figures, as one output set ([`crate::output::Staged`]: files
 /// of an earlier set in `out` are removed; `force` writes into a non-empty `out` that holds no fdi
@@ -467,8 +463,8 @@ fn write_rest(
     cols: &Columns,
 ) -> Result<StudySummary, AppError> {
     let s = summary::summary_of(&shard.meta, &shard.layout, cols)?;
-    staged.write("summary.json", &json(&s, "summary.json")?)?;
-    staged.write("shard.json", &json(shard, "shard.json")?)?;
+    staged.write_json("summary.json", &s)?;
+    staged.write_json("shard.json", shard)?;
     if !shard.layout.keys.is_empty() {
         staged.write("sweep.csv", sweep_table(&shard.layout, &s).as_bytes())?;
     }
