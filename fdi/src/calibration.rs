@@ -61,11 +61,13 @@ pub fn calibrate(exp: &Experiment, progress: &Progress) -> Result<Option<Vec<Bou
     let merged = (0..runs)
         .into_par_iter()
         .map(|i| -> Result<Vec<Calibrator>, AppError> {
-            let mut det = exp.factory.make(&bank)?;
-            let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
             let mut col = CalibrationCollector::new(exp.monitor_start, fresh()?);
-            det.run(&mut src, exp.steps, &mut [&mut col])
-                .map_err(|e| e.in_run(i, RunKind::Calibration))?;
+            let go = |col: &mut CalibrationCollector| -> Result<(), AppError> {
+                let mut det = exp.factory.make(&bank)?;
+                let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
+                det.run(&mut src, exp.steps, &mut [col])
+            };
+            go(&mut col).map_err(|e| e.in_run(i, RunKind::Calibration, exp.seed))?;
             col.finish_run();
             bar.inc(1);
             Ok(col.calibrators)

@@ -71,18 +71,60 @@ pub enum AppError {
         message: String,
     },
     /// A failure inside one simulated run, with the run it happened in.
-    #[error("run {run} ({kind}): {source}")]
+    #[error("run {run} ({kind}, master seed {seed}, generator stream {stream}): {source}")]
     InRun {
         /// Run index.
         run: u64,
         /// `fault`, `null` or `calibration`.
         kind: &'static str,
+        /// The study's master seed (`run.seed` or `--seed`).
+        seed: u64,
+        /// The run's ChaCha8 stream ([`crate::sim::stream`]).
+        stream: u64,
         /// The failure.
         source: Box<AppError>,
     },
     /// A broken invariant of fdi itself (please report it).
     #[error("internal error (please report): {0}")]
     Internal(String),
+}
+
+/// Longest quoted value or word a message echoes whole; a longer one is cut to this many characters
+/// and `… (N bytes)`.
+pub const ECHO_LIMIT: usize = 200;
+
+/// `msg` with every backtick-quoted value and every word longer than [`ECHO_LIMIT`] characters cut
+/// (a 50 MB string value is not echoed to stderr).
+pub fn shorten(msg: &str) -> String {
+    let cut = |s: &str| -> String {
+        if s.chars().count() <= ECHO_LIMIT {
+            s.to_string()
+        } else {
+            let head: String = s.chars().take(ECHO_LIMIT).collect();
+            format!("{head}… ({} bytes)", s.len())
+        }
+    };
+    msg.split('`')
+        .enumerate()
+        .map(|(i, part)| {
+            if i % 2 == 1 {
+                cut(part)
+            } else {
+                let mut out = String::with_capacity(part.len().min(4 * ECHO_LIMIT));
+                let mut rest = part;
+                while let Some(j) = rest.find(|c: char| !c.is_whitespace()) {
+                    out.push_str(&rest[..j]);
+                    rest = &rest[j..];
+                    let end = rest.find(char::is_whitespace).unwrap_or(rest.len());
+                    out.push_str(&cut(&rest[..end]));
+                    rest = &rest[end..];
+                }
+                out.push_str(rest);
+                out
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("`")
 }
 
 impl AppError {
@@ -103,13 +145,15 @@ impl AppError {
         }
     }
 
-    /// This error, as it happened in run `run` of `kind`.
-    pub fn in_run(self, run: u64, kind: crate::sim::RunKind) -> AppError {
+    /// This error, as it happened in run `run` of `kind` under master seed `seed`.
+    pub fn in_run(self, run: u64, kind: crate::sim::RunKind, seed: u64) -> AppError {
         match self {
             e @ AppError::InRun { .. } => e,
             e => AppError::InRun {
                 run,
                 kind: kind.name(),
+                seed,
+                stream: crate::sim::stream(run, kind),
                 source: Box::new(e),
             },
         }

@@ -11,11 +11,13 @@ use std::sync::Arc;
 
 use fdi_tests::Reference;
 use fdi_tests::calibrate::CalibrationTarget as CalTarget;
-use fdi_traits::{FaultEvent, FaultKind, FaultSchedule, FaultShape, StructureInfo};
+use fdi_traits::{FaultEvent, FaultKind, FaultSchedule, FaultShape, FdiError, StructureInfo};
 
 use crate::engine::{DetectorFactory, ModelChoice};
 use crate::error::AppError;
-use crate::registry::{PlantSetup, Registry, Signals, TableError, TestContext, TestSetup};
+use crate::registry::{
+    PlantContext, PlantSetup, Registry, Signals, TableError, TestContext, TestSetup,
+};
 use crate::scenario::{
     CalibrationTarget, EventTable, ExcitationSection, Scenario, ScenarioFile, ShapeName,
 };
@@ -235,10 +237,29 @@ impl Experiment {
         nonneg("excitation.amplitude", x.amplitude).map_err(value)?;
         pos("excitation.chip_period", x.chip_period).map_err(value)?;
         pos("excitation.frequency", x.frequency).map_err(value)?;
+        // Built once now, so that its own checks (a PRBS chip of at least one sample, …) name the
+        // scenario key rather than fail in the first run.
+        fdi_plants::excitation::Excitation::new(&crate::sim::excitation_config(x, 0), dt).map_err(|e| {
+            value(match e {
+                FdiError::InvalidConfig { field, reason } => (
+                    format!(
+                        "excitation.{}",
+                        field.rsplit('.').next().unwrap_or(field)
+                    ),
+                    reason,
+                ),
+                e => ("excitation".into(), e.to_string()),
+            })
+        })?;
 
         // [fault]
         let (faults, fault_sample) =
             fault_schedule(&file, plant.fault_parameters(), dt, steps).map_err(value)?;
+
+        // Build the plant once now (fault-free, then each fault event alone, then all of them), so
+        // that an unstable loop or constants without a model are refused up front with the key
+        // that causes them.
+        trial_builds(plant.as_ref(), plant_kind, &faults, dt, file.noise.std).map_err(value)?;
 
         // [structure], [estimator]
         let structure_kind = if file.structure.kind.is_empty() {
@@ -307,8 +328,26 @@ impl Experiment {
                 ),
             )));
         }
-        let reference = Reference::seconds(t.reference_start, t.reference_end, dt)?;
         let monitor_start = samples("tests.reference_end", t.reference_end, dt).map_err(value)?;
+        if monitor_start >= steps {
+            return Err(value((
+                "tests.reference_end".into(),
+                format!(
+                    "the reference window [tests.reference_start, tests.reference_end) = [{}, {}) s ends at or after the end of the run (run.duration = {} s, {steps} samples at dt = {dt} s): nothing would be monitored; end it earlier or lengthen the run",
+                    t.reference_start, t.reference_end, duration
+                ),
+            )));
+        }
+        let reference = Reference::seconds(t.reference_start, t.reference_end, dt)?;
+        if reference.n_ref() == Some(0) {
+            return Err(value((
+                "tests.reference_end".into(),
+                format!(
+                    "the reference window [{}, {}) s holds no sample at dt = {dt} s",
+                    t.reference_start, t.reference_end
+                ),
+            )));
+        }
         pos("tests.horizon", t.horizon).map_err(value)?;
         let horizon = samples("tests.horizon", t.horizon, dt).map_err(value)?;
         let ctx = TestContext {
@@ -489,6 +528,63 @@ impl Experiment {
             },
         )
     }
+}
+
+/// The dotted key an error of the plant's `build` names: its field in full (`plant.mlv.controller`),
+/// a field of the plant's table, or else `fallback`.
+fn plant_issue(e: FdiError, kind: &str, fallback: &str) -> (String, String) {
+    match e {
+        FdiError::InvalidConfig { field, reason } if field.contains('.') => (field.into(), reason),
+        FdiError::InvalidConfig { field, reason } => (format!("plant.{kind}.{field}"), reason),
+        e => (fallback.to_string(), e.to_string()),
+    }
+}
+
+/// Builds the plant fault-free, with each fault event alone and with all of them; the first failure
+/// names its key (a fault event's failure names the event's table).
+fn trial_builds(
+    plant: &dyn PlantSetup,
+    kind: &str,
+    faults: &FaultSchedule,
+    dt: f64,
+    noise_std: f64,
+) -> Result<(), (String, String)> {
+    let build = |f: FaultSchedule| {
+        plant
+            .build(&PlantContext {
+                dt,
+                faults: f,
+                noise_std,
+            })
+            .map(|_| ())
+    };
+    build(FaultSchedule::none()).map_err(|e| plant_issue(e, kind, &format!("plant.{kind}")))?;
+    for ev in &faults.events {
+        let (name, what) = match &ev.kind {
+            FaultKind::Parameter { name, .. } => (name.clone(), "factor"),
+            FaultKind::SensorBias { .. } => ("sensor_bias".into(), "value"),
+            FaultKind::SensorDrift { .. } => ("sensor_drift".into(), "rate"),
+            FaultKind::SensorStuck => ("sensor_stuck".into(), "onset"),
+            FaultKind::SensorDropout => ("sensor_dropout".into(), "onset"),
+        };
+        build(FaultSchedule::new(vec![ev.clone()])).map_err(|e| {
+            let (_, reason) = plant_issue(e, kind, "");
+            (
+                format!("fault.{name}.{what}"),
+                format!("with this fault the plant cannot be simulated: {reason}"),
+            )
+        })?;
+    }
+    if faults.events.len() > 1 {
+        build(faults.clone()).map_err(|e| {
+            let (_, reason) = plant_issue(e, kind, "");
+            (
+                "fault".to_string(),
+                format!("with all fault events together the plant cannot be simulated: {reason}"),
+            )
+        })?;
+    }
+    Ok(())
 }
 
 /// The full-size factor of parameter `p` in the scenario's fault (1 when it has no event).

@@ -44,6 +44,7 @@
 //! `examples/two-tank` crate adds a plant and a residual test and gets `run`, `montecarlo`, `merge`
 //! and the figures from `fdi::Cli::default().plant::<TwoTank>().test::<Ewma>().main()`.
 
+pub mod budget;
 pub mod calibration;
 pub mod commands;
 pub mod detector;

@@ -6,11 +6,21 @@
 //! the set as a unit: files the old manifest lists and the new set does not write are removed
 //! (nothing else is touched). A non-empty folder without a manifest is refused unless `force` is
 //! given; then the new files are added (replacing files of the same name) and the others kept.
+//!
+//! Before any work, [`preflight`] refuses (exit code 2) an `--out` that names a file, a folder that
+//! cannot be written, or a folder that holds one of the command's inputs (`fdi merge s0 s1 --out
+//! s0`, `fdi estimate --data rec/x.csv --out rec`): placing the set would replace the input.
+//!
+//! Staging folders are `<parent>/.<name>.tmp-<pid>`. Every live one is listed in a process-wide
+//! registry, so that an interrupt (SIGINT, SIGTERM; [`interrupted`]) removes it before the process
+//! exits with 130; and [`Staged::new`] sweeps staging folders of the same target whose process is
+//! no longer alive (a `kill -9`, a power cut).
 
 use std::collections::BTreeSet;
 use std::fs;
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
+use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +52,150 @@ pub struct Staged {
     tmp: PathBuf,
     force: bool,
     committed: bool,
+}
+
+/// Staging folders alive in this process (removed by [`interrupted`]). Held during a commit, so an
+/// interrupt never removes a folder halfway through its placement.
+static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while holding the lock leaves the list itself intact.
+    LIVE.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Removes a folder, retrying while another thread of this process still adds files to it.
+fn remove_tree(dir: &Path) {
+    for _ in 0..50 {
+        match fs::remove_dir_all(dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                std::thread::sleep(std::time::Duration::from_millis(10))
+            }
+            _ => return,
+        }
+    }
+}
+
+/// Removes every staging folder of this process (what an interrupt handler calls before it exits
+/// with code 130). Waits for a commit in progress to finish.
+pub fn interrupted() {
+    let mut l = live();
+    for dir in l.drain(..) {
+        remove_tree(&dir);
+    }
+}
+
+/// Whether process `pid` is alive (`kill(pid, 0)`; a process of another user counts as alive).
+fn alive(pid: u32) -> bool {
+    #[cfg(unix)]
+    {
+        use nix::errno::Errno;
+        let Ok(raw) = i32::try_from(pid) else {
+            return true;
+        };
+        !matches!(
+            nix::sys::signal::kill(nix::unistd::Pid::from_raw(raw), None),
+            Err(Errno::ESRCH)
+        )
+    }
+    #[cfg(not(unix))]
+    {
+        // No portable liveness test here: never sweep.
+        let _ = pid;
+        true
+    }
+}
+
+/// Removes `<parent>/.<name>.tmp-<pid>` folders whose process is gone (other than ours).
+fn sweep_stale(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.tmp-");
+    let Ok(entries) = fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !alive(pid) && e.path().is_dir() {
+            remove_tree(&e.path());
+        }
+    }
+}
+
+/// An error that a user can fix (permissions, a full or read-only disk) is exit code 2 with what
+/// to do; anything else stays an I/O failure.
+fn writable_error(dir: &Path, e: std::io::Error) -> AppError {
+    use std::io::ErrorKind as K;
+    match e.kind() {
+        K::PermissionDenied
+        | K::ReadOnlyFilesystem
+        | K::StorageFull
+        | K::NotADirectory
+        | K::InvalidFilename => {
+            AppError::Usage(format!(
+                "cannot write into {}: {e}; choose another --out",
+                dir.display()
+            ))
+        }
+        _ => AppError::io(dir, e),
+    }
+}
+
+/// Checks, before any work, that `target` can take an output set: it is not a file, it and its
+/// parent can be written, a non-empty folder holds fdi outputs (or `force`), and no input of the
+/// command is `target` itself or lies inside it. Every refusal is exit code 2.
+pub fn preflight(target: &Path, force: bool, inputs: &[&Path]) -> Result<(), AppError> {
+    if target.exists() && !target.is_dir() {
+        return Err(AppError::Usage(format!(
+            "--out {} is a file, not a folder; choose another --out",
+            target.display()
+        )));
+    }
+    if let Ok(out) = target.canonicalize() {
+        for input in inputs {
+            if let Ok(i) = input.canonicalize()
+                && i.starts_with(&out)
+            {
+                return Err(AppError::Usage(format!(
+                    "--out {} holds the input {}: writing the outputs there would replace it; choose another --out",
+                    target.display(),
+                    input.display()
+                )));
+            }
+        }
+    }
+    previous(target, force)?;
+    let probe_dir = if target.is_dir() {
+        target.to_path_buf()
+    } else {
+        let mut p = target.parent();
+        // The nearest existing ancestor is where the folders will be created.
+        while let Some(d) = p {
+            if d.as_os_str().is_empty() {
+                p = Some(Path::new("."));
+                break;
+            }
+            if d.exists() {
+                break;
+            }
+            p = d.parent();
+        }
+        p.unwrap_or(Path::new(".")).to_path_buf()
+    };
+    if !probe_dir.is_dir() {
+        return Err(AppError::Usage(format!(
+            "--out {}: {} is not a folder; choose another --out",
+            target.display(),
+            probe_dir.display()
+        )));
+    }
+    let probe = probe_dir.join(format!(".fdi-probe-{}", std::process::id()));
+    fs::File::create(&probe).map_err(|e| writable_error(&probe_dir, e))?;
+    let _ = fs::remove_file(&probe);
+    Ok(())
 }
 
 /// The files of an existing `target` that fdi wrote before (from its manifest), or `None` when
@@ -91,24 +245,29 @@ fn plain(name: &str) -> bool {
 }
 
 impl Staged {
-    /// Creates `<parent>/.<name>.tmp-<pid>` next to `target`. Refuses at once (exit code 2) a
-    /// non-empty existing `target` without a manifest unless `force`.
+    /// Creates `<parent>/.<name>.tmp-<pid>` next to `target`. Refuses at once (exit code 2) what
+    /// [`preflight`] refuses (a file, an unwritable folder, a non-empty `target` without a
+    /// manifest unless `force`); removes staging folders of `target` left by dead processes.
     pub fn new(target: &Path, force: bool) -> Result<Staged, AppError> {
-        previous(target, force)?;
+        preflight(target, force, &[])?;
         let parent = target
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        fs::create_dir_all(parent).map_err(|e| AppError::io(parent, e))?;
+        fs::create_dir_all(parent).map_err(|e| writable_error(parent, e))?;
         let name = target
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "out".into());
+        sweep_stale(parent, &name);
         let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+        let mut l = live();
         if tmp.exists() {
             fs::remove_dir_all(&tmp).map_err(|e| AppError::io(&tmp, e))?;
         }
-        fs::create_dir_all(&tmp).map_err(|e| AppError::io(&tmp, e))?;
+        fs::create_dir_all(&tmp).map_err(|e| writable_error(parent, e))?;
+        l.push(tmp.clone());
+        drop(l);
         Ok(Staged {
             target: target.to_path_buf(),
             tmp,
@@ -134,6 +293,20 @@ impl Staged {
     /// an existing one the files of the previous set (its manifest) that this set does not write
     /// are removed, then the new files and last the new manifest are moved in.
     pub fn commit(mut self) -> Result<PathBuf, AppError> {
+        // An interrupt waits for the placement to finish (and then finds nothing to remove).
+        let mut l = live();
+        if !l.contains(&self.tmp) {
+            return Err(AppError::Internal(format!(
+                "staging folder {} was removed before its commit",
+                self.tmp.display()
+            )));
+        }
+        let r = self.place();
+        l.retain(|d| d != &self.tmp);
+        r
+    }
+
+    fn place(&mut self) -> Result<PathBuf, AppError> {
         let mut files = BTreeSet::new();
         for entry in fs::read_dir(&self.tmp).map_err(|e| AppError::io(&self.tmp, e))? {
             let entry = entry.map_err(|e| AppError::io(&self.tmp, e))?;
@@ -177,7 +350,9 @@ impl Staged {
 impl Drop for Staged {
     fn drop(&mut self) {
         if !self.committed {
-            let _ = fs::remove_dir_all(&self.tmp);
+            let mut l = live();
+            remove_tree(&self.tmp);
+            l.retain(|d| d != &self.tmp);
         }
     }
 }

@@ -38,12 +38,26 @@ pub struct Loaded {
     pub missing: u64,
 }
 
+/// Largest magnitude accepted in a data column. The filters and the information matrix square and
+/// scale the data (by η² and 1/y_scale², for instance), which must stay finite in f64: a value
+/// beyond 1e100 is refused with its line and column (rescale the column instead).
+pub const MAX_MAGNITUDE: f64 = 1e100;
+
+/// How a cell that is not a finite number is treated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum CellRule {
+    /// A data cell: NaN/inf/empty follow the policy.
+    Data(NanPolicy),
+    /// The time column: always required (it defines the sample grid).
+    Time,
+}
+
 fn parse_cell(
     file: &str,
     line: u64,
     col: &str,
     cell: &str,
-    nan: NanPolicy,
+    rule: CellRule,
 ) -> Result<Option<f64>, AppError> {
     let s = cell.trim();
     let v = if s.is_empty() {
@@ -55,16 +69,30 @@ fn parse_cell(
         })?
     };
     if v.is_finite() {
-        Ok(Some(v))
-    } else if nan == NanPolicy::Skip {
-        Ok(None)
-    } else {
-        Err(AppError::Input {
+        if v.abs() > MAX_MAGNITUDE {
+            return Err(AppError::Input {
+                file: file.into(),
+                message: format!(
+                    "line {line}, column `{col}`: {v:e} is beyond ±{MAX_MAGNITUDE:e}, where squares and filter gains overflow; rescale the column (e.g. to SI units)"
+                ),
+            });
+        }
+        return Ok(Some(v));
+    }
+    match rule {
+        CellRule::Data(NanPolicy::Skip) => Ok(None),
+        CellRule::Data(NanPolicy::Error) => Err(AppError::Input {
             file: file.into(),
             message: format!(
                 "line {line}, column `{col}`: value `{s}` is not finite; use `--nan skip` to mark such samples missing"
             ),
-        })
+        }),
+        CellRule::Time => Err(AppError::Input {
+            file: file.into(),
+            message: format!(
+                "line {line}, time column `{col}`: value `{s}` is not a finite time; every row needs its time (`--nan skip` applies to data columns only)"
+            ),
+        }),
     }
 }
 
@@ -101,6 +129,17 @@ pub fn load(
         });
     }
     let find = |name: &str| {
+        let mut at = headers.iter().enumerate().filter(|(_, h)| *h == name);
+        if let (Some((a, _)), Some((b, _))) = (at.next(), at.next()) {
+            return Err(AppError::Input {
+                file: file.clone(),
+                message: format!(
+                    "line 1: column `{name}` appears twice (columns {} and {}); rename one",
+                    a + 1,
+                    b + 1
+                ),
+            });
+        }
         headers
             .iter()
             .position(|h| h == name)
@@ -139,11 +178,11 @@ pub fn load(
                 message: format!("line {line}: column `{name}` is missing from this row"),
             })
         };
-        let uv = parse_cell(&file, line, input, cell(iu, input)?, nan)?;
-        let yv = parse_cell(&file, line, output, cell(iy, output)?, nan)?;
+        let uv = parse_cell(&file, line, input, cell(iu, input)?, CellRule::Data(nan))?;
+        let yv = parse_cell(&file, line, output, cell(iy, output)?, CellRule::Data(nan))?;
         if let (Some(j), TimeBase::Column(name)) = (it, time) {
             // Time must always be present and finite: it defines the sample grid.
-            let tv = parse_cell(&file, line, name, cell(j, name)?, NanPolicy::Error)?
+            let tv = parse_cell(&file, line, name, cell(j, name)?, CellRule::Time)?
                 .unwrap_or(f64::NAN);
             if let Some(&prev) = t.last()
                 && tv <= prev

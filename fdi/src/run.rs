@@ -16,6 +16,7 @@ use crate::output::Staged;
 use crate::progress::Progress;
 use crate::registry::Signals;
 use crate::report::figures::{FigureLabels, figures};
+use crate::report::identifiability::ExcitationObserver;
 use crate::report::{CalibrationReport, PluginsUsed, RunFacts, RunSummary, TestFacts};
 use crate::sim::{RunKind, SimSource};
 
@@ -84,6 +85,9 @@ pub fn run_experiment(
     force: bool,
 ) -> Result<RunOutcome, AppError> {
     let simulated = matches!(input, Input::Simulated);
+    if simulated {
+        crate::budget::check_run(exp, exp.steps, force)?;
+    }
     let cal = if simulated {
         calibrate(exp, &progress)?
     } else {
@@ -131,13 +135,21 @@ pub fn run_experiment(
         twins.clone(),
     )?;
     let mut means = WindowMeans::new(before, after, n_theta, info.model_names.len());
+    let mut excitation = ExcitationObserver::new(before, after, n_theta);
     let mut tracker = DetectionTracker::new(exp.monitor_start, split, exp.horizon, twins.clone());
     let mut series = SeriesRecorder::new(steps, dt, 6000, info.model_names.len(), n);
     let mut prog = ProgressObserver(progress.bar(steps, "run"));
     det.run(
         src.as_mut(),
         steps,
-        &mut [&mut traj, &mut means, &mut tracker, &mut series, &mut prog],
+        &mut [
+            &mut traj,
+            &mut means,
+            &mut excitation,
+            &mut tracker,
+            &mut series,
+            &mut prog,
+        ],
     )?;
     prog.0.finish_and_clear();
     traj.finish()?;
@@ -173,6 +185,7 @@ pub fn run_experiment(
         fault_sample: split,
         samples: steps,
         dt,
+        identifiability: Some(excitation.finish(n_theta)),
     };
     let summary = RunSummary::new(
         &facts,

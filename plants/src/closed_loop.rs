@@ -127,12 +127,13 @@ impl<P: PhysicalPlant> ClosedLoop<P> {
         if !cfg.allow_unstable {
             for (label, factors) in fault_cases(plant.fault_parameters(), plant.faults()) {
                 let lin = plant.linearise(&factors)?;
-                let rho = ClosedLoopLinear::new(&lin, &cfg.controller, dt)?.spectral_radius();
-                if rho.is_nan() || rho >= 1.0 {
+                let rho =
+                    ClosedLoopLinear::new(&lin, &cfg.controller, dt)?.try_spectral_radius()?;
+                if rho >= 1.0 {
                     return Err(FdiError::Unstable {
                         what: "closed loop",
                         reason: format!(
-                            "`{}` with this controller at dt = {dt} s has spectral radius {rho:.6} ≥ 1 ({label}); change the gains, or set allow_unstable = true to simulate it anyway",
+                            "`{}` with this controller at dt = {dt} s has spectral radius {rho:.6} ≥ 1 ({label}); change the gains or dt (ClosedLoopConfig::allow_unstable builds it anyway)",
                             plant.name()
                         ),
                     });

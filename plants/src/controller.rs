@@ -223,13 +223,24 @@ impl ClosedLoopLinear {
         Ok(ClosedLoopLinear { a, b_w })
     }
 
-    /// The closed-loop eigenvalues (z-plane).
+    /// The closed-loop eigenvalues (z-plane); NaN where [`ClosedLoopLinear::try_poles`] fails.
     pub fn poles(&self) -> Vec<Complex<f64>> {
-        self.a.complex_eigenvalues().iter().copied().collect()
+        self.try_poles()
+            .unwrap_or_else(|_| alloc::vec![Complex::new(f64::NAN, f64::NAN); self.a.nrows()])
     }
 
-    /// The spectral radius max |λ| (stable iff < 1).
+    /// The closed-loop eigenvalues (z-plane), with an iteration cap ([`crate::plant::eigenvalues`]).
+    pub fn try_poles(&self) -> Result<Vec<Complex<f64>>, FdiError> {
+        crate::plant::eigenvalues(&self.a)
+    }
+
+    /// The spectral radius max |λ| (stable iff < 1); NaN where the eigenvalues fail.
     pub fn spectral_radius(&self) -> f64 {
-        self.poles().iter().map(|p| p.norm()).fold(0.0, f64::max)
+        self.try_spectral_radius().unwrap_or(f64::NAN)
+    }
+
+    /// The spectral radius max |λ|, or the eigenvalue routine's error.
+    pub fn try_spectral_radius(&self) -> Result<f64, FdiError> {
+        Ok(self.try_poles()?.iter().map(|p| p.norm()).fold(0.0, f64::max))
     }
 }

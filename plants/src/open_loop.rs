@@ -72,8 +72,12 @@ impl<P: PhysicalPlant> OpenLoop<P> {
         if !cfg.allow_unstable {
             for (label, factors) in fault_cases(plant.fault_parameters(), plant.faults()) {
                 let lin = plant.linearise(&factors)?;
-                let worst = lin.max_real_pole();
-                if worst.is_nan() || worst >= 0.0 {
+                let worst = lin
+                    .try_poles()?
+                    .iter()
+                    .map(|p| p.re)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                if worst >= 0.0 {
                     return Err(FdiError::Unstable {
                         what: "open-loop plant",
                         reason: format!(

@@ -79,18 +79,69 @@ pub struct LinearModel {
     pub c: DMatrix<f64>,
 }
 
+/// Cap on the total QR iterations of [`eigenvalues`] per matrix row (LAPACK's `dhseqr` allows 30
+/// per eigenvalue; well-scaled matrices of the loops here need fewer than 10).
+pub const EIGEN_ITERATIONS_PER_ROW: usize = 100;
+
+/// The eigenvalues of a square matrix: balanced ([`fdi_delta::zoh::balance`], exact in binary), then
+/// nalgebra's Schur decomposition with an iteration cap (its `complex_eigenvalues` iterates without
+/// one and spins on badly scaled input such as k_z = 1e20). A non-finite entry or no convergence
+/// within [`EIGEN_ITERATIONS_PER_ROW`]·n iterations is [`FdiError::Numerical`].
+pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, FdiError> {
+    let n = a.nrows();
+    if a.ncols() != n {
+        return Err(FdiError::DimensionMismatch {
+            what: "eigenvalues (square matrix)",
+            expected: n,
+            found: a.ncols(),
+        });
+    }
+    if let Some(x) = a.iter().find(|x| !x.is_finite()) {
+        return Err(FdiError::numerical(
+            "eigenvalues",
+            format!("the matrix has a non-finite entry ({x})"),
+        ));
+    }
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let d = fdi_delta::zoh::balance(a);
+    let ab = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * d[j] / d[i]);
+    let cap = EIGEN_ITERATIONS_PER_ROW * n;
+    let schur = nalgebra::Schur::try_new(ab, f64::EPSILON, cap).ok_or_else(|| {
+        FdiError::numerical(
+            "eigenvalues",
+            format!("the QR iteration did not converge in {cap} iterations (badly scaled matrix)"),
+        )
+    })?;
+    let ev: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
+    if ev.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        return Err(FdiError::numerical(
+            "eigenvalues",
+            "an eigenvalue is not finite",
+        ));
+    }
+    Ok(ev)
+}
+
 impl LinearModel {
-    /// The eigenvalues of A (continuous poles, s⁻¹).
+    /// The eigenvalues of A (continuous poles, s⁻¹); NaN where [`LinearModel::try_poles`] fails.
     pub fn poles(&self) -> Vec<Complex<f64>> {
-        self.a.complex_eigenvalues().iter().copied().collect()
+        self.try_poles()
+            .unwrap_or_else(|_| vec![Complex::new(f64::NAN, f64::NAN); self.a.nrows()])
     }
 
-    /// The largest real part of the poles (s⁻¹).
+    /// The eigenvalues of A (continuous poles, s⁻¹), with the iteration cap of [`eigenvalues`].
+    pub fn try_poles(&self) -> Result<Vec<Complex<f64>>, FdiError> {
+        eigenvalues(&self.a)
+    }
+
+    /// The largest real part of the poles (s⁻¹); NaN where [`LinearModel::try_poles`] fails.
     pub fn max_real_pole(&self) -> f64 {
-        self.poles()
-            .iter()
-            .map(|p| p.re)
-            .fold(f64::NEG_INFINITY, f64::max)
+        match self.try_poles() {
+            Ok(p) => p.iter().map(|p| p.re).fold(f64::NEG_INFINITY, f64::max),
+            Err(_) => f64::NAN,
+        }
     }
 
     /// True when every pole has a negative real part.

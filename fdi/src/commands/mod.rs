@@ -105,11 +105,23 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
         let args = match Args::try_parse_from(args) {
             Ok(a) => a,
             Err(e) => {
-                // clap prints help/version to stdout (exit 0) and errors to stderr (exit 2).
-                let _ = e.print();
+                // clap prints help/version to stdout (exit 0) and errors to stderr (exit 2); an
+                // error echoes the bad value, which is cut when it is huge.
+                if e.use_stderr() {
+                    eprint!("{}", crate::error::shorten(&e.render().to_string()));
+                } else {
+                    let _ = e.print();
+                }
                 return ExitCode::from(e.exit_code().clamp(0, 255) as u8);
             }
         };
+        // SIGINT/SIGTERM: remove the staging folders (a commit in progress finishes first) and exit
+        // with 130. Installed once per process; a second `main_from` keeps the first handler.
+        let _ = ctrlc::set_handler(|| {
+            crate::output::interrupted();
+            eprintln!("interrupted: unfinished outputs removed");
+            std::process::exit(130);
+        });
         match self.execute(args.command) {
             Ok(()) => ExitCode::SUCCESS,
             Err(AppError::Io { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => {
@@ -117,7 +129,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 ExitCode::SUCCESS
             }
             Err(e) => {
-                eprintln!("error: {e}");
+                eprintln!("error: {}", crate::error::shorten(&e.to_string()));
                 ExitCode::from(e.exit_code().clamp(0, 255) as u8)
             }
         }
@@ -147,6 +159,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 quiet,
                 force,
             } => {
+                crate::output::preflight(&out, force, &[])?;
                 let sc = Scenario::default_scenario();
                 let exp = Experiment::resolve(
                     reg,
@@ -177,6 +190,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 quiet,
                 force,
             } => {
+                crate::output::preflight(&out, force, &[&scenario])?;
                 let sc = Scenario::load(&scenario)?;
                 let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
                 simulate_into(&exp, &out, quiet, force)
@@ -226,6 +240,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 force,
             } => study::merge(&dirs, &out, allow_mixed_versions, force),
             Command::Wordlength { out, quiet, force } => {
+                crate::output::preflight(&out, force, &[])?;
                 let cfg = crate::wordlength::WordlengthConfig::default();
                 let r = crate::wordlength::wordlength_with(&cfg, &out, quiet, force)?;
                 if !quiet {
@@ -320,7 +335,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
     },
@@ -338,7 +353,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
     },
@@ -378,7 +393,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
     },
@@ -411,7 +426,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
     },
@@ -427,7 +442,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
     },
@@ -445,7 +460,7 @@ pub enum Command {
         #[arg(long)]
         allow_mixed_versions: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
     },

@@ -40,6 +40,9 @@ pub struct EstimateArgs {
 
 /// `fdi estimate`: the structure, estimator and tests on recorded data.
 pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
+    let mut inputs: Vec<&Path> = vec![&a.data];
+    inputs.extend(a.config.as_deref());
+    crate::output::preflight(&a.out, a.force, &inputs)?;
     // Recorded data has no fault unless the user marks one (a `[fault]` table in --config); the
     // simulation default (the paper's fault) does not apply to it.
     let mut sc = match &a.config {
@@ -58,6 +61,11 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
     let loaded = recorded::load(&a.data, &a.input, &a.output, &time, a.nan, 2)?;
     let dt = loaded.data.dt;
     let n = loaded.data.u.len();
+    let from_data = if a.time.is_some() {
+        format!("the period of time column `{}`", a.time.as_deref().unwrap_or(""))
+    } else {
+        "--dt".to_string()
+    };
     let mut exp = Experiment::resolve(
         reg,
         &sc,
@@ -66,7 +74,22 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
             duration: Some(n as f64 * dt),
             dt: Some(dt),
         },
-    )?;
+    )
+    .map_err(|e| match e {
+        // The period and the length come from the command line and the data, not the file.
+        AppError::ConfigValue { key, reason, .. } if key == "run.dt" || key == "run.duration" => {
+            AppError::Usage(format!(
+                "{from_data} = {dt} s with {n} rows of {}: {}",
+                a.data.display(),
+                if key == "run.dt" {
+                    reason
+                } else {
+                    format!("the record is {} s long: {reason}", n as f64 * dt)
+                }
+            ))
+        }
+        e => e,
+    })?;
     // Recorded data has no fault-free runs to calibrate on.
     exp.calibration = None;
     let need = (exp.monitor_start + 1).max(exp.reference.n_ref().unwrap_or(0) as u64);
@@ -97,11 +120,33 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
         &a.out,
         Progress::new(a.quiet),
         a.force,
-    )?;
+    )
+    .map_err(|e| recorded_failure(e, &a.data))?;
     if !a.quiet && missing > 0 {
         print(&format!("{missing} samples marked missing (--nan skip)\n"))?;
     }
     finish_run(&outcome, a.quiet)
+}
+
+/// A numerical failure of the detector on recorded data is caused by the data (or by scales that do
+/// not fit it): exit code 2 with the line of the sample it happened at (the header is line 1).
+fn recorded_failure(e: AppError, data: &Path) -> AppError {
+    use fdi_traits::FdiError as F;
+    let step = match &e {
+        AppError::Fdi(
+            F::NonFinite { step, .. }
+            | F::Diverged { step, .. }
+            | F::NotPositiveDefinite { step, .. },
+        ) => *step,
+        _ => return e,
+    };
+    AppError::Input {
+        file: data.display().to_string(),
+        message: format!(
+            "line {} (sample {step}): the estimator failed on the data: {e}; check the data there, or set the structure's y_scale and u_scale to the magnitudes of the output and input columns",
+            step + 2
+        ),
+    }
 }
 
 /// `fdi montecarlo`.
@@ -117,6 +162,7 @@ pub fn montecarlo(
     quiet: bool,
     force: bool,
 ) -> Result<(), AppError> {
+    crate::output::preflight(out, force, &[scenario])?;
     let sc = Scenario::load(scenario)?;
     let exp = Experiment::resolve(
         reg,
@@ -126,6 +172,7 @@ pub fn montecarlo(
             ..Overrides::default()
         },
     )?;
+    crate::budget::check_study(&exp, runs, crate::budget::sweep_points(&exp), force)?;
     let opts = StudyOptions {
         runs,
         threads,
@@ -155,6 +202,8 @@ pub fn merge(
     allow_mixed_versions: bool,
     force: bool,
 ) -> Result<(), AppError> {
+    let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+    crate::output::preflight(out, force, &inputs)?;
     let study = montecarlo::merge(dirs, allow_mixed_versions)?;
     let s = montecarlo::write(&study, out, force)?;
     print_study(&s)?;

@@ -97,6 +97,21 @@ pub fn discretize(
     let Method::Zoh = method;
     let d =
         fdi_delta::discretize_zoh(&num, &den, dt).map_err(|e| AppError::Usage(e.to_string()))?;
+    // A coefficient beyond the f64 range would print as `null`: refuse it and say why.
+    for (what, c) in [
+        ("z numerator", d.z.num()),
+        ("z denominator", d.z.den()),
+        ("δ numerator", d.delta.num()),
+        ("δ denominator", d.delta.den()),
+    ] {
+        if let Some((i, v)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            let order = den.len().saturating_sub(1);
+            return Err(AppError::Usage(format!(
+                "--dt {dt}: coefficient {i} of the {what} is {v}, beyond the f64 range: a ZOH of order {order} at this dt has coefficients of size up to about (1/dt)^{order} = {:e}; use a larger --dt, a lower order, or rescale the time unit",
+                (1.0 / dt).powi(order as i32)
+            )));
+        }
+    }
     let out = Discretised {
         method: "zoh",
         dt,
@@ -151,6 +166,18 @@ pub fn plugins(reg: &Registry, json: bool) -> Result<(), AppError> {
 
 /// Prints a run's table and where its outputs are.
 pub fn finish_run(o: &RunOutcome, quiet: bool) -> Result<(), AppError> {
+    if let Some(r) = o
+        .summary
+        .identifiability
+        .as_ref()
+        .and_then(|i| i.reason.as_ref())
+    {
+        // Also under --quiet: the run's ratios are not to be trusted.
+        eprintln!(
+            "warning: not identifiable, nothing isolated: {}",
+            crate::error::shorten(r)
+        );
+    }
     if !quiet {
         print(&o.summary.table())?;
         print(&format!("outputs in {}\n", o.out.display()))?;

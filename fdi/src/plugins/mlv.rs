@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use fdi_plants::{
     ClosedLoop, ClosedLoopConfig, MLV_FAULT_PARAMETERS, Mlv, MlvConfig, MlvParams, MlvVariant,
-    PidConfig, closed_loop,
+    PhysicalPlant, PidConfig, closed_loop,
 };
-use fdi_traits::FdiError;
+use fdi_traits::{FaultSchedule, FdiError};
 
 use crate::registry::{
     ConfigIssue, Identification, PlantContext, PlantPlugin, Signal, Signals, SimPlant,
@@ -77,6 +77,83 @@ impl MlvTable {
     }
 }
 
+/// Largest |p|·dt allowed for the fastest open-loop pole p: a plant that grows by e^10 ≈ 2·10⁴ in
+/// one sample cannot be sampled (let alone controlled) at that dt. The paper's MLV has |p|·dt = 0.01.
+pub const MAX_POLE_DT: f64 = 10.0;
+
+impl MlvTable {
+    /// The constants by key, with the paper's values.
+    fn constants(&self) -> [(&'static str, f64, f64); 7] {
+        let d = MlvParams::default();
+        [
+            ("ki", self.ki, d.ki),
+            ("kz", self.kz, d.kz),
+            ("m", self.m, d.m),
+            ("R", self.R, d.r),
+            ("L0", self.L0, d.l0),
+            ("i0", self.i0, d.i0),
+            ("z0", self.z0, d.z0),
+        ]
+    }
+
+    /// The constant farthest (by ratio) from the paper's value: the likeliest culprit when the
+    /// constants together make no sense.
+    fn culprit(&self) -> &'static str {
+        self.constants()
+            .iter()
+            .map(|(k, v, d)| (*k, (v / d).ln().abs()))
+            .fold(("kz", -1.0), |a, b| if b.1 > a.1 { b } else { a })
+            .0
+    }
+
+    fn listed(&self) -> String {
+        self.constants()
+            .iter()
+            .map(|(k, v, _)| format!("{k} = {v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Refuses constants without a usable small-signal model at `dt`: the linearisation must be
+    /// finite and its fastest pole p must have |p|·dt ≤ [`MAX_POLE_DT`] (eigenvalues with an
+    /// iteration cap, [`fdi_plants::plant::eigenvalues`]).
+    fn physical_sense(&self, dt: f64) -> Result<(), ConfigIssue> {
+        let poles = Mlv::new(MlvConfig {
+            variant: self.variant,
+            dt,
+            params: self.params(),
+            nsub: self.nsub as usize,
+            v0_tracks: self.v0_tracks,
+            faults: FaultSchedule::none(),
+        })
+        .and_then(|m| m.linearise(&[1.0; MLV_FAULT_PARAMETERS.len()]))
+        .and_then(|l| l.try_poles());
+        let fastest = match poles {
+            Ok(p) => p.iter().map(|z| z.norm()).fold(0.0, f64::max),
+            Err(e) => {
+                return Err(ConfigIssue::new(
+                    self.culprit(),
+                    format!(
+                        "the constants ({}) give no usable small-signal model ({e}); physical values are near the paper's (kz = 58000 N/m, m = 3 kg, …)",
+                        self.listed()
+                    ),
+                ));
+            }
+        };
+        if !(fastest * dt <= MAX_POLE_DT) {
+            return Err(ConfigIssue::new(
+                self.culprit(),
+                format!(
+                    "the constants ({}) put an open-loop pole at {fastest:.4e} s⁻¹: it grows e^{:.3e}-fold per sample at run.dt = {dt} s (at most e^{MAX_POLE_DT} can be sampled); check the constants or shorten run.dt",
+                    self.listed(),
+                    fastest * dt
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The MLV plug-in (`kind = "mlv"`).
 pub struct MlvPlant;
 
@@ -87,7 +164,7 @@ impl PlantPlugin for MlvPlant {
     const STRUCTURE: &'static str = "paper2";
     type Config = MlvTable;
 
-    fn validate(c: &MlvTable, _dt: f64) -> Result<(), ConfigIssue> {
+    fn validate(c: &MlvTable, dt: f64) -> Result<(), ConfigIssue> {
         for (k, v) in [
             ("ki", c.ki),
             ("kz", c.kz),
@@ -115,7 +192,8 @@ impl PlantPlugin for MlvPlant {
             ConfigIssue::non_negative(k, v)?;
         }
         // τ = 0 is the unfiltered difference quotient (fdi_plants::PidConfig).
-        ConfigIssue::non_negative("controller.tau", p.tau)
+        ConfigIssue::non_negative("controller.tau", p.tau)?;
+        c.physical_sense(dt)
     }
 
     fn fault_parameters(_: &MlvTable) -> &'static [&'static str] {
@@ -191,7 +269,24 @@ impl PlantPlugin for MlvPlant {
                 noise_std: ctx.noise_std,
                 allow_unstable: false,
             },
-        )?;
+        )
+        .map_err(|e| match e {
+            // The library's hint (ClosedLoopConfig::allow_unstable) is no scenario key.
+            FdiError::Unstable { reason, .. } => FdiError::InvalidConfig {
+                field: "plant.mlv.controller",
+                reason: format!(
+                    "the closed loop is unstable: {}; change the gains in [plant.mlv.controller], run.dt or the fault factors ([fault.<parameter>] factor)",
+                    reason.split("; change").next().unwrap_or(&reason)
+                ),
+            },
+            FdiError::Numerical { reason, .. } => FdiError::InvalidConfig {
+                field: "plant.mlv",
+                reason: format!(
+                    "no stability check is possible for these constants and fault factors ({reason}); check [plant.mlv] and the [fault.<parameter>] factors"
+                ),
+            },
+            e => e,
+        })?;
         Ok(SimPlant {
             plant: Box::new(cl),
             measured: closed_loop::Y_MEAS,

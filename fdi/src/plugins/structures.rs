@@ -58,6 +58,48 @@ impl SvfTable {
         ConfigIssue::positive("u_scale", self.u_scale)
     }
 
+    /// Refuses a P(0) diagonal with an entry that is not a finite, normal, positive number of the
+    /// detector's scalar (`p0`·1/sᵢ² overflows for p0 = 1e300, underflows to 0 for a huge
+    /// y_scale), blaming the key farthest from its default and listing all three.
+    fn check_p0<T: Real>(
+        &self,
+        diag: impl IntoIterator<Item = T>,
+        keys: [&'static str; 3],
+    ) -> Result<(), AppError> {
+        let d: Vec<f64> = diag.into_iter().map(|x| x.to_f64()).collect();
+        // Smallest normal number of the detector's scalar.
+        let lo = if T::NAME == "f32" {
+            f32::MIN_POSITIVE as f64
+        } else {
+            f64::MIN_POSITIVE
+        };
+        if d.iter().all(|&x| x.is_finite() && x >= lo) {
+            return Ok(());
+        }
+        let dflt = SvfTable::default();
+        let dist = |v: f64, d: f64| (v / d).ln().abs();
+        let cand = [
+            (keys[0], dist(self.p0, dflt.p0)),
+            (keys[1], dist(self.y_scale, dflt.y_scale)),
+            (keys[2], dist(self.u_scale, dflt.u_scale)),
+        ];
+        let key = cand
+            .iter()
+            .fold(cand[0], |a, b| if b.1 > a.1 { *b } else { a })
+            .0;
+        Err(AppError::Fdi(fdi_traits::FdiError::InvalidConfig {
+            field: key,
+            reason: format!(
+                "P(0) = p0·diag(1/sᵢ²) from p0 = {}, y_scale = {}, u_scale = {} (η = {}) has entries {d:?}; every entry must be a finite positive {} number: y_scale and u_scale are the typical magnitudes of the output and the input, p0 about 1e6",
+                self.p0,
+                self.y_scale,
+                self.u_scale,
+                self.eta,
+                T::NAME
+            ),
+        }))
+    }
+
     fn scaling(&self) -> P0Scaling {
         P0Scaling {
             p0: self.p0,
@@ -174,6 +216,11 @@ impl StructurePlugin for Paper2Structure {
         with_offset!(c.offset, O => {
             let model = SecondOrder::<T, F, O>::new(cfg)?;
             let p0 = model.p0_diagonal(&c.svf().scaling())?;
+            c.svf().check_p0(p0.iter().copied(), [
+                "structure.paper2.p0",
+                "structure.paper2.y_scale",
+                "structure.paper2.u_scale",
+            ])?;
             v.visit(model, p0)
         })
     }
@@ -208,6 +255,11 @@ impl StructurePlugin for SecondOrderStructure {
         with_offset!(c.offset, O => {
             let model = SecondOrder::<T, F, O>::new(cfg)?;
             let p0 = model.p0_diagonal(&c.scaling())?;
+            c.check_p0(p0.iter().copied(), [
+                "structure.second_order.p0",
+                "structure.second_order.y_scale",
+                "structure.second_order.u_scale",
+            ])?;
             v.visit(model, p0)
         })
     }
@@ -242,6 +294,11 @@ impl StructurePlugin for Full3Structure {
         with_offset!(c.offset, O => {
             let model = Full3::<T, F, O>::new(cfg)?;
             let p0 = model.p0_diagonal(&c.scaling())?;
+            c.check_p0(p0.iter().copied(), [
+                "structure.full3.p0",
+                "structure.full3.y_scale",
+                "structure.full3.u_scale",
+            ])?;
             v.visit(model, p0)
         })
     }

@@ -6,6 +6,9 @@
 //! Non-finite values are written as `null` and read back as NaN.
 
 pub mod figures;
+pub mod identifiability;
+
+pub use identifiability::Identifiability;
 
 use std::collections::BTreeMap;
 
@@ -220,6 +223,10 @@ pub struct RunSummary {
     pub estimator_counters: Counters,
     /// Samples marked missing.
     pub missing_samples: u64,
+    /// Excitation and information in the "before" and "after" windows
+    /// ([`identifiability`]); without it nothing is isolated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identifiability: Option<Identifiability>,
     /// The scenario document that produced the run.
     pub scenario: serde_json::Value,
 }
@@ -277,6 +284,8 @@ pub struct RunFacts {
     pub samples: u64,
     /// dt.
     pub dt: f64,
+    /// The identifiability diagnostics of the windows.
+    pub identifiability: Option<Identifiability>,
 }
 
 /// One test's facts.
@@ -359,7 +368,13 @@ impl RunSummary {
             after_error: pa.as_ref().err().cloned(),
             ratio: ratio.as_ref().map(|v| named(pn, v)),
         };
+        let unidentifiable = f
+            .identifiability
+            .as_ref()
+            .and_then(|i| i.reason.clone())
+            .map(|r| format!("not identifiable, nothing isolated: {r}"));
         let (isolated, isolation_error) = match (pb, pa) {
+            _ if unidentifiable.is_some() => (Vec::new(), unidentifiable),
             (Ok(b), Ok(a)) if !pn.is_empty() => {
                 let est = |v: &Vec<f64>| PhysicalEstimate {
                     names: pn,
@@ -425,6 +440,7 @@ impl RunSummary {
             calibration,
             estimator_counters: counters.into(),
             missing_samples: missing,
+            identifiability: f.identifiability.clone(),
             scenario,
         }
     }
@@ -487,6 +503,9 @@ impl RunSummary {
                 "isolated (|ratio - 1| > {}): {:?}\n",
                 self.isolation_band, self.isolated
             ));
+            if let Some(e) = &self.isolation_error {
+                s.push_str(&format!("isolation: {e}\n"));
+            }
         }
         if !self.tests.is_empty() {
             s.push_str("\ntest        FA rate (nominal)  delay s (nominal)  FA rate (calibrated)  delay s (calibrated)\n");
