@@ -350,6 +350,15 @@ impl Experiment {
         }
         pos("tests.horizon", t.horizon).map_err(value)?;
         let horizon = samples("tests.horizon", t.horizon, dt).map_err(value)?;
+        if horizon == 0 {
+            return Err(value((
+                "tests.horizon".into(),
+                format!(
+                    "{} s is less than half a sample at dt = {dt} s: no alarm could count as a detection",
+                    t.horizon
+                ),
+            )));
+        }
         let ctx = TestContext {
             dt,
             reference,

@@ -170,45 +170,36 @@ fn budgets_refuse_with_the_estimate_before_any_work() {
 fn derived_sample_counts_are_checked() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("out");
-    for (extra, key) in [
+    for (from, to, key) in [
         // 1e300 s at dt = 1e-4 is 1e304 samples, beyond 2^64 (and 2^53).
-        ("[tests]\nhorizon = 1e300\n", "tests.horizon"),
-        ("[report]\nestimate_window = 1e300\n", "report.estimate_window"),
-        ("[tests]\nreference_start = 0.04\nreference_end = 1e300\n", "tests.reference_end"),
+        ("horizon = 0.05", "horizon = 1e300", "tests.horizon"),
+        ("horizon = 0.05", "horizon = 1e-300", "tests.horizon"),
+        ("estimate_window = 0.03", "estimate_window = 1e300", "report.estimate_window"),
+        ("reference_end = 0.08", "reference_end = 1e300", "tests.reference_end"),
+        // A window that rounds to no sample.
+        ("reference_end = 0.08", "reference_end = 0.04000001", "tests.reference_end"),
+        ("onset = 0.12", "onset = 1e300", "fault.onset"),
+        ("duration = 0.2", "duration = 1e300", "run.duration"),
     ] {
-        let text = format!("{}\n{extra}", strip_sections(BASE, extra));
         let sc = d.path().join("s.toml");
-        std::fs::write(&sc, text).unwrap();
+        std::fs::write(&sc, BASE.replace(from, to)).unwrap();
         refused(&["run", s(&sc), "--out", s(&out), "--quiet"], &[key]);
     }
     nothing_left(d.path(), &["s.toml"]);
 }
 
-/// BASE without the tables that `extra` redefines (TOML forbids a table twice).
-fn strip_sections(base: &str, extra: &str) -> String {
-    let heads: Vec<&str> = extra.lines().filter(|l| l.starts_with('[')).collect();
-    let mut out = String::new();
-    let mut skip = false;
-    for l in base.lines() {
-        if l.starts_with('[') {
-            skip = heads.contains(&l);
-        }
-        if !skip {
-            out.push_str(l);
-            out.push('\n');
-        }
-    }
-    out
-}
-
 #[test]
-fn discretize_refuses_coefficients_beyond_f64() {
-    // Order 9 at dt = 1e-40: δ coefficients of size (1/dt)^9 = 1e360 (printed as `null` before).
+fn discretize_beyond_f64_exits_2_saying_why() {
+    // A pole at +1000 s⁻¹ at dt = 1 s: e^1000 overflows; no `null` is printed, the message says why.
     let err = refused(
-        &["discretize", "--num", "1", "--den", "1,1,1,1,1,1,1,1,1,1", "--dt", "1e-40"],
-        &["--dt", "beyond the f64 range"],
+        &["discretize", "--num", "1", "--den", "1,-1000", "--dt", "1"],
+        &["--dt", "beyond the f64 range", "e^(p·dt)"],
     );
     assert!(!err.contains("null"), "{err}");
+    // Order 9 at dt = 1e-40 (δ coefficients up to (1/dt)^9 = 1e360 without the exact Ω): finite.
+    let o = ok(&["discretize", "--num", "1", "--den", "1,1,1,1,1,1,1,1,1,1", "--dt", "1e-40"]);
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(!out.contains("null"), "{out}");
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -254,7 +245,7 @@ fn no_excitation_is_reported_and_isolates_nothing() {
 const EST: &str = r#"
 [tests]
 reference_start = 0.02
-reference_end = 0.1
+reference_end = 0.2
 horizon = 0.05
 [report]
 estimate_window = 0.05
@@ -304,12 +295,15 @@ fn csv_duplicates_and_huge_values_name_file_line_column() {
         &["gap.csv", "line 7", "time column `t`"],
     );
     assert!(!err.contains("use `--nan skip`"), "{err}");
-    refused(
-        &["estimate", "--data", s(&big), "--input", "u", "--output", "y", "--dt", "1e308",
+    let good = d.path().join("good.csv");
+    std::fs::write(&good, record(300)).unwrap();
+    let err = refused(
+        &["estimate", "--data", s(&good), "--input", "u", "--output", "y", "--dt", "1e308",
           "--config", s(&cfg), "--out", s(&out), "--quiet"],
-        &["--dt"],
+        &["--dt = 1e308"],
     );
-    nothing_left(d.path(), &["c.toml", "dup.csv", "big.csv", "gap.csv"]);
+    assert!(!err.contains("run.duration"), "{err}");
+    nothing_left(d.path(), &["c.toml", "dup.csv", "big.csv", "gap.csv", "good.csv"]);
 }
 
 // ------------------------------------------------------------------------------------------------

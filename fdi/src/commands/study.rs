@@ -79,12 +79,12 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
         // The period and the length come from the command line and the data, not the file.
         AppError::ConfigValue { key, reason, .. } if key == "run.dt" || key == "run.duration" => {
             AppError::Usage(format!(
-                "{from_data} = {dt} s with {n} rows of {}: {}",
+                "{from_data} = {dt:e} s with {n} rows of {}: {}",
                 a.data.display(),
                 if key == "run.dt" {
                     reason
                 } else {
-                    format!("the record is {} s long: {reason}", n as f64 * dt)
+                    format!("the record is {:e} s long: {reason}", n as f64 * dt)
                 }
             ))
         }

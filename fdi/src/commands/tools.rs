@@ -95,8 +95,12 @@ pub fn discretize(
         )));
     }
     let Method::Zoh = method;
-    let d =
-        fdi_delta::discretize_zoh(&num, &den, dt).map_err(|e| AppError::Usage(e.to_string()))?;
+    let d = fdi_delta::discretize_zoh(&num, &den, dt).map_err(|e| match e {
+        fdi_traits::FdiError::InvalidConfig { .. } => AppError::Usage(e.to_string()),
+        e => AppError::Usage(format!(
+            "--dt {dt}: the ZOH of this transfer function at this sampling period is beyond the f64 range ({e}): a pole p with |p|·dt beyond about 700 makes e^(p·dt) overflow; use a smaller --dt or rescale the time unit"
+        )),
+    })?;
     // A coefficient beyond the f64 range would print as `null`: refuse it and say why.
     for (what, c) in [
         ("z numerator", d.z.num()),
