@@ -84,6 +84,15 @@ pub enum AppError {
         /// The failure.
         source: Box<AppError>,
     },
+    /// A numerical failure of the detector that the configured values cause (the estimator's
+    /// scales do not fit the signals): exit code 2, with the keys to check.
+    #[error("{source}; {hint}")]
+    NumericalInput {
+        /// The library's failure (names the sample).
+        source: FdiError,
+        /// What to check, with the scenario keys.
+        hint: String,
+    },
     /// A broken invariant of fdi itself (please report it).
     #[error("internal error (please report): {0}")]
     Internal(String),
@@ -136,7 +145,7 @@ impl AppError {
             | AppError::Input { .. }
             | AppError::Usage(_) => 2,
             AppError::Fdi(FdiError::InvalidConfig { .. }) => 2,
-            AppError::Calibration { .. } => 2,
+            AppError::Calibration { .. } | AppError::NumericalInput { .. } => 2,
             AppError::InRun { source, .. } => source.exit_code(),
             AppError::Fdi(_)
             | AppError::Io { .. }
@@ -156,6 +165,20 @@ impl AppError {
                 stream: crate::sim::stream(run, kind),
                 source: Box::new(e),
             },
+        }
+    }
+
+    /// A detector failure caused by the configured values (a covariance that loses positive
+    /// definiteness, a non-finite or diverging quantity) as [`AppError::NumericalInput`] with
+    /// `hint`; any other error unchanged.
+    pub fn numerical_input(self, hint: impl FnOnce() -> String) -> AppError {
+        match self {
+            AppError::Fdi(
+                e @ (FdiError::NonFinite { .. }
+                | FdiError::Diverged { .. }
+                | FdiError::NotPositiveDefinite { .. }),
+            ) => AppError::NumericalInput { source: e, hint: hint() },
+            e => e,
         }
     }
 

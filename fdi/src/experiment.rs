@@ -140,6 +140,20 @@ fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
     }
 }
 
+/// A signal magnitude (noise σ, excitation amplitude, sensor-fault size): at most
+/// [`crate::recorded::MAX_MAGNITUDE`], beyond which the filters' squares overflow.
+fn magnitude(key: &str, v: f64) -> Result<(), (String, String)> {
+    let max = crate::recorded::MAX_MAGNITUDE;
+    if v.abs() <= max {
+        Ok(())
+    } else {
+        Err((
+            key.into(),
+            format!("{v:e} is beyond ±{max:e}, where the filters' squares overflow; use SI-scaled values"),
+        ))
+    }
+}
+
 /// Largest sample count a run may have (2^53: every sample index is exact as an f64).
 const MAX_SAMPLES: f64 = 9.007_199_254_740_992e15;
 
@@ -148,7 +162,7 @@ fn samples(key: &str, t: f64, dt: f64) -> Result<u64, (String, String)> {
     if !(0.0..=MAX_SAMPLES).contains(&n) {
         return Err((
             key.into(),
-            format!("{t} s at dt = {dt} s is {n} samples; at most 2^53 are allowed"),
+            format!("{t:e} s at run.dt = {dt:e} s is {n:e} samples; at most 2^53 are allowed"),
         ));
     }
     Ok(n as u64)
@@ -179,8 +193,9 @@ impl Experiment {
                     file: origin.clone(),
                     line: sc.line_of(&full).max(sc.line_of(path)),
                     column: 0,
-                    message: if key.is_some() {
-                        format!("key `{full}`: {m}")
+                    message: if let Some(k) = &key {
+                        let rest = m.strip_prefix(&format!("`{k}`: ")).unwrap_or(&m);
+                        format!("key `{full}`: {rest}")
                     } else {
                         format!("in `[{path}]`: {m}")
                     },
@@ -206,7 +221,7 @@ impl Experiment {
         if steps < 2 {
             return Err(value((
                 "run.duration".into(),
-                format!("gives {steps} samples at dt = {dt}; need at least 2"),
+                format!("{duration:e} s gives {steps} samples at run.dt = {dt:e} s; need at least 2"),
             )));
         }
         let seed = ov.seed.unwrap_or(file.run.seed);
@@ -233,8 +248,10 @@ impl Experiment {
 
         // [noise], [excitation]
         nonneg("noise.std", file.noise.std).map_err(value)?;
+        magnitude("noise.std", file.noise.std).map_err(value)?;
         let x = &file.excitation;
         nonneg("excitation.amplitude", x.amplitude).map_err(value)?;
+        magnitude("excitation.amplitude", x.amplitude).map_err(value)?;
         pos("excitation.chip_period", x.chip_period).map_err(value)?;
         pos("excitation.frequency", x.frequency).map_err(value)?;
         // Built once now, so that its own checks (a PRBS chip of at least one sample, …) name the
@@ -485,6 +502,18 @@ impl Experiment {
         })
     }
 
+    /// A detector failure during a simulated run of this experiment, with the keys whose values
+    /// cause it ([`AppError::numerical_input`]).
+    pub fn blame_numerics(&self, e: AppError) -> AppError {
+        let s = self.model.structure.name;
+        let est = self.model.estimator.name;
+        e.numerical_input(|| {
+            format!(
+                "the values do not fit the signals: check structure.{s}.p0, structure.{s}.y_scale and structure.{s}.u_scale (the typical output and input magnitudes) against noise.std, excitation.amplitude and the plant's constants, and the estimator's settings (estimator.{est})"
+            )
+        })
+    }
+
     /// The structure's names.
     pub fn info(&self) -> &StructureInfo {
         self.factory.info()
@@ -682,6 +711,7 @@ fn fault_schedule(
                     if !v.is_finite() {
                         return Err((format!("{key}.value"), format!("must be finite, got {v}")));
                     }
+                    magnitude(&format!("{key}.value"), v)?;
                     if v == 0.0 {
                         continue;
                     }
@@ -698,6 +728,7 @@ fn fault_schedule(
                     if !r.is_finite() {
                         return Err((format!("{key}.rate"), format!("must be finite, got {r}")));
                     }
+                    magnitude(&format!("{key}.rate"), r)?;
                     if r == 0.0 {
                         continue;
                     }

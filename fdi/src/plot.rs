@@ -113,18 +113,24 @@ fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
     if x.1 <= x.0 {
         x.1 = x.0 + 1.0;
     }
+    // Axis ranges stay finite and inside [1e-300, 1e300] in magnitude: plotters' tick search
+    // does not return for an infinite or zero log bound (a threshold h = 1e308 or 5e-324).
+    const BIG: f64 = 1e300;
     if panel.log_y {
         if y.1 <= y.0 {
             y = (y.0 / 2.0, y.1 * 2.0);
         }
-        (x.0, x.1, y.0 / 1.5, y.1 * 1.5)
+        let lo = (y.0 / 1.5).clamp(1.0 / BIG, BIG / 10.0);
+        let hi = (y.1 * 1.5).clamp(lo * 10.0, BIG);
+        (x.0, x.1, lo, hi)
     } else {
-        let pad = if y.1 > y.0 {
-            0.06 * (y.1 - y.0)
+        let (y0, y1) = (y.0.clamp(-BIG, BIG), y.1.clamp(-BIG, BIG));
+        let pad = if y1 > y0 {
+            0.06 * (y1 - y0)
         } else {
-            0.5 * y.0.abs().max(1e-12)
+            0.5 * y0.abs().max(1e-12)
         };
-        (x.0, x.1, y.0 - pad, y.1 + pad)
+        (x.0, x.1, (y0 - pad).max(-BIG), (y1 + pad).min(BIG).max((y0 - pad).max(-BIG) + 1e-12))
     }
 }
 

@@ -574,8 +574,23 @@ pub enum TableError {
 fn parse_table<C: PluginConfig>(table: Option<&toml::Table>) -> Result<C, TableError> {
     match table {
         None => Ok(C::default()),
-        Some(t) => C::deserialize(toml::Value::Table(t.clone()))
-            .map_err(|e| TableError::Parse(e.to_string())),
+        Some(t) => serde_path_to_error::deserialize::<_, C>(toml::Value::Table(t.clone()))
+            .map_err(|e| {
+                // Name the key relative to the table (`controller.kp`) as the application expects.
+                let path = e.path().to_string();
+                let m = e.into_inner().to_string();
+                // `unknown field `x`` / `missing field `x``: x is inside the table at `path`.
+                let field = (m.starts_with("unknown field") || m.starts_with("missing field"))
+                    .then(|| m.split('`').nth(1).map(str::to_string))
+                    .flatten();
+                let key = match (path.as_str(), field) {
+                    (".", Some(f)) => f,
+                    (".", None) => return TableError::Parse(m),
+                    (p, Some(f)) => format!("{p}.{f}"),
+                    (p, None) => p.to_string(),
+                };
+                TableError::Parse(format!("`{key}`: {m}"))
+            }),
     }
 }
 

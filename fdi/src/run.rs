@@ -139,6 +139,7 @@ pub fn run_experiment(
     let mut tracker = DetectionTracker::new(exp.monitor_start, split, exp.horizon, twins.clone());
     let mut series = SeriesRecorder::new(steps, dt, 6000, info.model_names.len(), n);
     let mut prog = ProgressObserver(progress.bar(steps, "run"));
+    let numerics = |e: AppError| if simulated { exp.blame_numerics(e) } else { e };
     det.run(
         src.as_mut(),
         steps,
@@ -150,7 +151,8 @@ pub fn run_experiment(
             &mut series,
             &mut prog,
         ],
-    )?;
+    )
+    .map_err(numerics)?;
     prog.0.finish_and_clear();
     traj.finish()?;
 

@@ -571,9 +571,27 @@ impl Scenario {
                     .map(|s| line_col(&self.text, s.start))
                     .unwrap_or((0, 0));
                 let message = e.message().trim().to_string();
+                // The serde path names the key when the span does not (a table where a string
+                // belongs, reported at line 1).
+                let path = serde_path_to_error::deserialize::<_, ScenarioFile>(toml::Value::Table(
+                    self.doc.clone(),
+                ))
+                .err()
+                .map(|e| e.path().to_string())
+                .filter(|p| p != "." && !p.is_empty());
+                // A flattened table (`[fault.<event>]`) loses the path inside it.
+                let path = path.map(|p| self.event_key(&p).unwrap_or(p));
+                let message = match path {
+                    Some(p) if !message.contains(&format!("`{p}`")) && key_on_line(&self.text, line).is_none() => {
+                        format!("key `{p}`: {message}")
+                    }
+                    _ => message,
+                };
                 let message = match key_on_line(&self.text, line) {
                     // Unknown-field messages already name the key; type errors do not.
-                    Some(k) if !message.contains('`') => format!("key `{k}`: {message}"),
+                    Some(k) if !message.contains(&format!("`{k}`")) => {
+                        format!("key `{k}`: {message}")
+                    }
                     _ => message,
                 };
                 AppError::Config {
@@ -584,9 +602,20 @@ impl Scenario {
                 }
             });
         }
-        ScenarioFile::deserialize(toml::Value::Table(self.doc.clone())).map_err(|e| {
-            let message = e.message().trim().to_string();
-            let key = key_in_message(&message);
+        serde_path_to_error::deserialize::<_, ScenarioFile>(toml::Value::Table(self.doc.clone())).map_err(|e| {
+            let path = e.path().to_string();
+            let message = e.inner().message().trim().to_string();
+            let field = message.starts_with("unknown field") || message.starts_with("missing field");
+            let key = if field {
+                key_in_message(&message)
+                    .map(|k| if path == "." { k } else { format!("{path}.{k}") })
+            } else {
+                (path != ".").then(|| self.event_key(&path).unwrap_or(path))
+            };
+            let message = match &key {
+                Some(k) if !message.contains(&format!("`{k}`")) => format!("key `{k}`: {message}"),
+                _ => message,
+            };
             AppError::Config {
                 file: self.origin.clone(),
                 line: key.as_deref().map(|k| self.line_of(k)).unwrap_or(0),
@@ -594,6 +623,30 @@ impl Scenario {
                 message,
             }
         })
+    }
+
+    /// For an error serde reports at the flattened `fault` section: the key inside the first fault
+    /// event table that does not deserialize (`fault.R.factor`).
+    fn event_key(&self, path: &str) -> Option<String> {
+        if path != "fault" {
+            return None;
+        }
+        let t = self.doc.get("fault")?.as_table()?;
+        t.iter()
+            .filter(|(_, v)| v.is_table())
+            .find_map(|(name, v)| {
+                serde_path_to_error::deserialize::<_, EventTable>(v.clone())
+                    .err()
+                    .map(|e| {
+                        let p = e.path().to_string();
+                        let m = e.inner().to_string();
+                        let inner = if p == "." { key_in_message(&m) } else { Some(p) };
+                        match inner {
+                            Some(k) => format!("fault.{name}.{k}"),
+                            None => format!("fault.{name}"),
+                        }
+                    })
+            })
     }
 
     /// The value at a dotted key (`fault.R.factor`), if present.
@@ -686,7 +739,12 @@ fn key_on_line(text: &str, line: usize) -> Option<String> {
         .rev()
         .map(|s| s.split('#').next().unwrap_or("").trim())
         .find(|s| s.starts_with('['))
-        .map(|s| s.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+        .map(|s| {
+            s.trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .replace('"', "")
+        });
+    let key = key.replace('"', "");
     Some(match section {
         Some(sec) => format!("{sec}.{key}"),
         None => key.to_string(),

@@ -527,6 +527,12 @@ fn targets(dir: &Path) -> Vec<Target> {
         let mut chosen = None;
         for plant in std::iter::once("mlv".to_string()).chain(plants) {
             let mut b = base_doc();
+            if plant != "mlv" {
+                // BASE's fault events are the MLV's parameters: a fault-free run elsewhere.
+                if let Some(toml::Value::Table(f)) = b.get_mut("fault") {
+                    f.retain(|_, v| !v.is_table());
+                }
+            }
             set(&mut b, "plant.kind", toml::Value::String(plant.clone()));
             match kind {
                 "plant" => set(&mut b, "plant.kind", toml::Value::String(name.into())),

@@ -287,7 +287,7 @@ fn simulate_point(
                     physical_after: phys(1),
                 })
             };
-            go().map_err(|e| e.in_run(i, kind, exp.seed))
+            go().map_err(|e| exp.blame_numerics(e).in_run(i, kind, exp.seed))
         })
         .collect::<Result<_, _>>()?;
     rows.sort_by_key(|r| r.key());

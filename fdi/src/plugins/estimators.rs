@@ -258,12 +258,28 @@ fn check_lambda(key: &str, lambda: f64, dt: f64) -> Result<(), ConfigIssue> {
     Ok(())
 }
 
+/// Range of the normalisation Γ: a scale near 1 (SPEC 4); beyond it P(0)/Γ and Γ·φᵀPφ leave the
+/// range in which the update's products stay finite.
+pub const GAMMA_RANGE: (f64, f64) = (1e-6, 1e6);
+/// Smallest gain α: below it the estimator practically stops adapting and the U-D update's
+/// 1/α − 1 loses the scalar's range.
+pub const MIN_ALPHA: f64 = 1e-6;
+
 fn check_common(gamma: f64, alpha: f64, form: OperatorForm) -> Result<(), ConfigIssue> {
     ConfigIssue::positive("gamma", gamma)?;
-    if !(alpha > 0.0 && alpha <= 1.0) {
+    if !(GAMMA_RANGE.0..=GAMMA_RANGE.1).contains(&gamma) {
+        return Err(ConfigIssue::new(
+            "gamma",
+            format!(
+                "the normalisation Γ is a scale near 1 (SPEC 4); allowed [{:e}, {:e}], got {gamma:e}",
+                GAMMA_RANGE.0, GAMMA_RANGE.1
+            ),
+        ));
+    }
+    if !(alpha >= MIN_ALPHA && alpha <= 1.0) {
         return Err(ConfigIssue::new(
             "alpha",
-            format!("must lie in (0, 1], got {alpha}"),
+            format!("must lie in [{MIN_ALPHA:e}, 1] (a gain below {MIN_ALPHA:e} stops the adaptation), got {alpha}"),
         ));
     }
     if form != OperatorForm::Delta && alpha != 1.0 {

@@ -58,8 +58,21 @@ fn check_window(ctx: &TestContext, window: usize) -> Result<(), ConfigIssue> {
     Ok(())
 }
 
+/// α in (0, 1) with each tail α/2 at least the quantiles' smallest supported tail
+/// ([`fdi_tests::quantiles::MIN_TAIL`]), so the message blames `alpha`, not a derived probability.
 fn check_alpha(alpha: f64) -> Result<(), ConfigIssue> {
-    ConfigIssue::open_interval("alpha", alpha, 0.0, 1.0)
+    ConfigIssue::open_interval("alpha", alpha, 0.0, 1.0)?;
+    let min = 2.0 * fdi_tests::quantiles::MIN_TAIL;
+    if alpha < min || 1.0 - alpha < min {
+        return Err(ConfigIssue::new(
+            "alpha",
+            format!(
+                "{alpha:e} is too close to 0 or 1: the thresholds need α/2 and 1 − α/2 at least {:e} from 0 and 1",
+                fdi_tests::quantiles::MIN_TAIL
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// `[tests.chi2]`.
