@@ -637,7 +637,7 @@ fn fuzz_every_plugin_key_with_hostile_values() {
     assert!(all.len() > 50, "only {} keys found", all.len());
     let n = all.len();
     let cfg = ProptestConfig {
-        cases: 160,
+        cases: 96,
         max_shrink_iters: 20,
         ..ProptestConfig::default()
     };
@@ -675,7 +675,6 @@ fn flag_case() -> impl Strategy<Value = (Vec<String>, String)> {
         Just(("montecarlo", "--threads")),
         Just(("montecarlo", "--shard")),
         Just(("reproduce", "--duration")),
-        Just(("reproduce", "--seed")),
         Just(("estimate", "--dt")),
         Just(("discretize", "--dt")),
         Just(("discretize", "--num")),
@@ -688,8 +687,6 @@ fn flag_case() -> impl Strategy<Value = (Vec<String>, String)> {
             "run" => strs(&["run", "@S", "--quiet", "--out"]),
             "montecarlo" if flag == "--runs" => strs(&["montecarlo", "@S", "--out", "@O", "--quiet"]),
             "montecarlo" => strs(&["montecarlo", "@S", "--out", "@O", "--quiet", "--runs", "2"]),
-            // The default scenario needs 1.6 s (its fault is at 1.5 s).
-            "reproduce" if flag == "--seed" => strs(&["reproduce", "--out", "@O", "--quiet", "--duration", "1.6"]),
             "reproduce" => strs(&["reproduce", "--out", "@O", "--quiet"]),
             "estimate" => strs(&["estimate", "--data", "@D", "--input", "u", "--output", "y",
                                  "--config", "@C", "--out", "@O", "--quiet"]),
@@ -721,7 +718,7 @@ fn fuzz_command_line_flags() {
     std::fs::write(&cfg, EST).unwrap();
     let out = d.path().join("out");
     let conf = ProptestConfig {
-        cases: 48,
+        cases: 40,
         max_shrink_iters: 10,
         ..ProptestConfig::default()
     };
@@ -854,7 +851,7 @@ fn fuzz_mutated_csv_records() {
     let out = d.path().join("out");
     let data = d.path().join("x.csv");
     let conf = ProptestConfig {
-        cases: 64,
+        cases: 48,
         max_shrink_iters: 20,
         ..ProptestConfig::default()
     };

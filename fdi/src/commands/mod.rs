@@ -326,10 +326,10 @@ pub enum Command {
         #[arg(long, default_value = "out/reproduce")]
         out: PathBuf,
         /// Master seed (overrides the default scenario's).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
         /// Run length in s (overrides the default 3 s; for quick looks).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         duration: Option<f64>,
         /// No progress bar.
         #[arg(long)]
@@ -375,7 +375,12 @@ pub enum Command {
         #[arg(long)]
         output: String,
         /// Sampling period, s (or give --time).
-        #[arg(long, conflicts_with = "time", required_unless_present = "time")]
+        #[arg(
+            long,
+            conflicts_with = "time",
+            required_unless_present = "time",
+            allow_hyphen_values = true
+        )]
         dt: Option<f64>,
         /// Time column, s (uniformly sampled).
         #[arg(long)]
@@ -408,16 +413,16 @@ pub enum Command {
         /// Scenario file (TOML); may contain a [sweep] section.
         scenario: PathBuf,
         /// Runs per kind (fault and fault-free) and sweep point.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         runs: u64,
         /// Master seed (overrides run.seed).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
         /// Worker threads (default: all cores).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         threads: Option<usize>,
         /// Run only shard I of N (run indices i with i mod N = I), e.g. 0/4.
-        #[arg(long, default_value = "0/1")]
+        #[arg(long, default_value = "0/1", allow_hyphen_values = true)]
         shard: String,
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]

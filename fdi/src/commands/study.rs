@@ -88,6 +88,18 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
                 }
             ))
         }
+        // Windows and onsets beyond the record: the record is too short for the settings.
+        AppError::ConfigValue { key, reason, file }
+            if key == "tests.reference_end" || key.starts_with("fault") =>
+        {
+            AppError::Input {
+                file: a.data.display().to_string(),
+                message: format!(
+                    "{n} rows at dt = {dt:e} s ({:e} s) are too short for `{key}` of {file}: {reason}",
+                    n as f64 * dt
+                ),
+            }
+        }
         e => e,
     })?;
     // Recorded data has no fault-free runs to calibrate on.
@@ -162,6 +174,15 @@ pub fn montecarlo(
     quiet: bool,
     force: bool,
 ) -> Result<(), AppError> {
+    if let Some(t) = threads {
+        // rayon would try to start every thread asked for.
+        let max = 64 * std::thread::available_parallelism().map_or(1, |n| n.get());
+        if t == 0 || t > max {
+            return Err(AppError::Usage(format!(
+                "--threads {t}: give 1 ..= {max} worker threads (64 per core at most), or leave it out for one per core"
+            )));
+        }
+    }
     crate::output::preflight(out, force, &[scenario])?;
     let sc = Scenario::load(scenario)?;
     let exp = Experiment::resolve(
