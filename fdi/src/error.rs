@@ -31,6 +31,17 @@ pub enum AppError {
         /// What was wrong and what is allowed.
         reason: String,
     },
+    /// A scenario whose loop is unstable (or has no stability check) at its dt: a
+    /// [`AppError::ConfigValue`] that studies over dt can tell apart ("not applicable here").
+    #[error("{file}: `{key}` {reason}")]
+    UnstableLoop {
+        /// The file.
+        file: String,
+        /// Dotted key, e.g. `plant.mlv.controller`.
+        key: String,
+        /// What was wrong and what to change.
+        reason: String,
+    },
     /// Bad input data (CSV, arguments that name data).
     #[error("{file}: {message}")]
     Input {
@@ -142,6 +153,7 @@ impl AppError {
         match self {
             AppError::Config { .. }
             | AppError::ConfigValue { .. }
+            | AppError::UnstableLoop { .. }
             | AppError::Input { .. }
             | AppError::Usage(_) => 2,
             AppError::Fdi(FdiError::InvalidConfig { .. }) => 2,

@@ -276,7 +276,19 @@ impl Experiment {
         // Build the plant once now (fault-free, then each fault event alone, then all of them), so
         // that an unstable loop or constants without a model are refused up front with the key
         // that causes them.
-        trial_builds(plant.as_ref(), plant_kind, &faults, dt, file.noise.std).map_err(value)?;
+        trial_builds(plant.as_ref(), plant_kind, &faults, dt, file.noise.std).map_err(
+            |(key, reason, unstable)| {
+                if unstable {
+                    AppError::UnstableLoop {
+                        file: origin.clone(),
+                        key,
+                        reason,
+                    }
+                } else {
+                    value((key, reason))
+                }
+            },
+        )?;
 
         // [structure], [estimator]
         let structure_kind = if file.structure.kind.is_empty() {
@@ -570,11 +582,30 @@ impl Experiment {
 
 /// The dotted key an error of the plant's `build` names: its field in full (`plant.mlv.controller`),
 /// a field of the plant's table, or else `fallback`.
-fn plant_issue(e: FdiError, kind: &str, fallback: &str) -> (String, String) {
+/// The third item says whether the loop is unstable (or has no stability check).
+fn plant_issue(e: FdiError, kind: &str, fallback: &str) -> (String, String, bool) {
     match e {
-        FdiError::InvalidConfig { field, reason } if field.contains('.') => (field.into(), reason),
-        FdiError::InvalidConfig { field, reason } => (format!("plant.{kind}.{field}"), reason),
-        e => (fallback.to_string(), e.to_string()),
+        FdiError::InvalidConfig { field, reason } if field.contains('.') => {
+            (field.into(), reason, false)
+        }
+        FdiError::InvalidConfig { field, reason } => {
+            (format!("plant.{kind}.{field}"), reason, false)
+        }
+        FdiError::Unstable { what, reason } => {
+            // `what` may name the key: "closed loop (plant.mlv.controller)".
+            let key = what
+                .split_once('(')
+                .and_then(|(_, k)| k.strip_suffix(')'))
+                .unwrap_or(fallback)
+                .to_string();
+            // The library's hint (`allow_unstable`) is no scenario key.
+            let reason: Vec<&str> = reason
+                .split("; ")
+                .filter(|part| !part.contains("allow_unstable"))
+                .collect();
+            (key, format!("is unstable: {}", reason.join("; ")), true)
+        }
+        e => (fallback.to_string(), e.to_string(), false),
     }
 }
 
@@ -586,7 +617,7 @@ fn trial_builds(
     faults: &FaultSchedule,
     dt: f64,
     noise_std: f64,
-) -> Result<(), (String, String)> {
+) -> Result<(), (String, String, bool)> {
     let build = |f: FaultSchedule| {
         plant
             .build(&PlantContext {
@@ -606,19 +637,21 @@ fn trial_builds(
             FaultKind::SensorDropout => ("sensor_dropout".into(), "onset"),
         };
         build(FaultSchedule::new(vec![ev.clone()])).map_err(|e| {
-            let (_, reason) = plant_issue(e, kind, "");
+            let (_, reason, unstable) = plant_issue(e, kind, "");
             (
                 format!("fault.{name}.{what}"),
                 format!("with this fault the plant cannot be simulated: {reason}"),
+                unstable,
             )
         })?;
     }
     if faults.events.len() > 1 {
         build(faults.clone()).map_err(|e| {
-            let (_, reason) = plant_issue(e, kind, "");
+            let (_, reason, unstable) = plant_issue(e, kind, "");
             (
                 "fault".to_string(),
                 format!("with all fault events together the plant cannot be simulated: {reason}"),
+                unstable,
             )
         })?;
     }

@@ -586,6 +586,8 @@ fn parse_table<C: PluginConfig>(table: Option<&toml::Table>) -> Result<C, TableE
                 let key = match (path.as_str(), field) {
                     (".", Some(f)) => f,
                     (".", None) => return TableError::Parse(m),
+                    // An unknown field's path already ends with it.
+                    (p, Some(f)) if p == f || p.ends_with(&format!(".{f}")) => p.to_string(),
                     (p, Some(f)) => format!("{p}.{f}"),
                     (p, None) => p.to_string(),
                 };

@@ -607,8 +607,13 @@ impl Scenario {
             let message = e.inner().message().trim().to_string();
             let field = message.starts_with("unknown field") || message.starts_with("missing field");
             let key = if field {
-                key_in_message(&message)
-                    .map(|k| if path == "." { k } else { format!("{path}.{k}") })
+                key_in_message(&message).map(|k| {
+                    if path == "." || path == k || path.ends_with(&format!(".{k}")) {
+                        if path == "." { k } else { path.clone() }
+                    } else {
+                        format!("{path}.{k}")
+                    }
+                })
             } else {
                 (path != ".").then(|| self.event_key(&path).unwrap_or(path))
             };

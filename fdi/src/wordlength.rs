@@ -704,7 +704,10 @@ fn window_mean(run: &RunOutcome) -> [f64; 3] {
 /// Is this error "the configuration does not apply at this T" (stability limits), as opposed to a
 /// failure of the study?
 fn not_applicable(e: &AppError) -> bool {
-    matches!(e, AppError::Fdi(FdiError::Unstable { .. }))
+    matches!(
+        e,
+        AppError::Fdi(FdiError::Unstable { .. }) | AppError::UnstableLoop { .. }
+    )
 }
 
 type Runner = fn(&Scenario, &Record, usize) -> Result<RunOutcome, AppError>;

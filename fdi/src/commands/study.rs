@@ -95,7 +95,7 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
             AppError::Input {
                 file: a.data.display().to_string(),
                 message: format!(
-                    "{n} rows at dt = {dt:e} s ({:e} s) are too short for `{key}` of {file}: {reason}",
+                    "{n} rows at dt = {dt:e} s ({:e} s) are fewer than `{key}` of {file} needs: {reason}",
                     n as f64 * dt
                 ),
             }

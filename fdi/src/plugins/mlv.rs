@@ -272,10 +272,10 @@ impl PlantPlugin for MlvPlant {
         )
         .map_err(|e| match e {
             // The library's hint (ClosedLoopConfig::allow_unstable) is no scenario key.
-            FdiError::Unstable { reason, .. } => FdiError::InvalidConfig {
-                field: "plant.mlv.controller",
+            FdiError::Unstable { reason, .. } => FdiError::Unstable {
+                what: "closed loop (plant.mlv.controller)",
                 reason: format!(
-                    "the closed loop is unstable: {}; change the gains in [plant.mlv.controller], run.dt or the fault factors ([fault.<parameter>] factor)",
+                    "{}; change the gains in [plant.mlv.controller], run.dt or the fault factors ([fault.<parameter>] factor)",
                     reason.split("; change").next().unwrap_or(&reason)
                 ),
             },
