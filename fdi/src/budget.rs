@@ -78,10 +78,9 @@ pub fn check_study(exp: &Experiment, runs: u64, points: u64, force: bool) -> Res
 
 /// Refuses a run whose `trajectory.csv` would not fit the disk budget (unless `force`).
 pub fn check_run(exp: &Experiment, samples: u64, force: bool) -> Result<(), AppError> {
-    let disk = u64::try_from(
-        samples as u128 * (trajectory_columns(exp) * CSV_NUMBER_BYTES) as u128,
-    )
-    .unwrap_or(u64::MAX);
+    let disk =
+        u64::try_from(samples as u128 * (trajectory_columns(exp) * CSV_NUMBER_BYTES) as u128)
+            .unwrap_or(u64::MAX);
     refuse(
         format!(
             "trajectory.csv of {samples} samples (run.duration = {} s at run.dt = {} s)",

@@ -67,8 +67,10 @@ pub fn calibrate(exp: &Experiment, progress: &Progress) -> Result<Option<Vec<Bou
                 let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
                 det.run(&mut src, exp.steps, &mut [col])
             };
-            go(&mut col)
-                .map_err(|e| exp.blame_numerics(e).in_run(i, RunKind::Calibration, exp.seed))?;
+            go(&mut col).map_err(|e| {
+                exp.blame_numerics(e)
+                    .in_run(i, RunKind::Calibration, exp.seed)
+            })?;
             col.finish_run();
             bar.inc(1);
             Ok(col.calibrators)

@@ -189,7 +189,10 @@ impl AppError {
                 e @ (FdiError::NonFinite { .. }
                 | FdiError::Diverged { .. }
                 | FdiError::NotPositiveDefinite { .. }),
-            ) => AppError::NumericalInput { source: e, hint: hint() },
+            ) => AppError::NumericalInput {
+                source: e,
+                hint: hint(),
+            },
             e => e,
         }
     }

@@ -149,7 +149,9 @@ fn magnitude(key: &str, v: f64) -> Result<(), (String, String)> {
     } else {
         Err((
             key.into(),
-            format!("{v:e} is beyond ±{max:e}, where the filters' squares overflow; use SI-scaled values"),
+            format!(
+                "{v:e} is beyond ±{max:e}, where the filters' squares overflow; use SI-scaled values"
+            ),
         ))
     }
 }
@@ -221,7 +223,9 @@ impl Experiment {
         if steps < 2 {
             return Err(value((
                 "run.duration".into(),
-                format!("{duration:e} s gives {steps} samples at run.dt = {dt:e} s; need at least 2"),
+                format!(
+                    "{duration:e} s gives {steps} samples at run.dt = {dt:e} s; need at least 2"
+                ),
             )));
         }
         let seed = ov.seed.unwrap_or(file.run.seed);
@@ -256,18 +260,17 @@ impl Experiment {
         pos("excitation.frequency", x.frequency).map_err(value)?;
         // Built once now, so that its own checks (a PRBS chip of at least one sample, …) name the
         // scenario key rather than fail in the first run.
-        fdi_plants::excitation::Excitation::new(&crate::sim::excitation_config(x, 0), dt).map_err(|e| {
-            value(match e {
-                FdiError::InvalidConfig { field, reason } => (
-                    format!(
-                        "excitation.{}",
-                        field.rsplit('.').next().unwrap_or(field)
+        fdi_plants::excitation::Excitation::new(&crate::sim::excitation_config(x, 0), dt).map_err(
+            |e| {
+                value(match e {
+                    FdiError::InvalidConfig { field, reason } => (
+                        format!("excitation.{}", field.rsplit('.').next().unwrap_or(field)),
+                        reason,
                     ),
-                    reason,
-                ),
-                e => ("excitation".into(), e.to_string()),
-            })
-        })?;
+                    e => ("excitation".into(), e.to_string()),
+                })
+            },
+        )?;
 
         // [fault]
         let (faults, fault_sample) =

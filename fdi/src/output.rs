@@ -134,12 +134,10 @@ fn writable_error(dir: &Path, e: std::io::Error) -> AppError {
         | K::ReadOnlyFilesystem
         | K::StorageFull
         | K::NotADirectory
-        | K::InvalidFilename => {
-            AppError::Usage(format!(
-                "cannot write into {}: {e}; choose another --out",
-                dir.display()
-            ))
-        }
+        | K::InvalidFilename => AppError::Usage(format!(
+            "cannot write into {}: {e}; choose another --out",
+            dir.display()
+        )),
         _ => AppError::io(dir, e),
     }
 }

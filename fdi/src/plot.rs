@@ -130,7 +130,12 @@ fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
         } else {
             0.5 * y0.abs().max(1e-12)
         };
-        (x.0, x.1, (y0 - pad).max(-BIG), (y1 + pad).min(BIG).max((y0 - pad).max(-BIG) + 1e-12))
+        (
+            x.0,
+            x.1,
+            (y0 - pad).max(-BIG),
+            (y1 + pad).min(BIG).max((y0 - pad).max(-BIG) + 1e-12),
+        )
     }
 }
 

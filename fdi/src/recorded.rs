@@ -182,8 +182,8 @@ pub fn load(
         let yv = parse_cell(&file, line, output, cell(iy, output)?, CellRule::Data(nan))?;
         if let (Some(j), TimeBase::Column(name)) = (it, time) {
             // Time must always be present and finite: it defines the sample grid.
-            let tv = parse_cell(&file, line, name, cell(j, name)?, CellRule::Time)?
-                .unwrap_or(f64::NAN);
+            let tv =
+                parse_cell(&file, line, name, cell(j, name)?, CellRule::Time)?.unwrap_or(f64::NAN);
             if let Some(&prev) = t.last()
                 && tv <= prev
             {

@@ -574,8 +574,8 @@ pub enum TableError {
 fn parse_table<C: PluginConfig>(table: Option<&toml::Table>) -> Result<C, TableError> {
     match table {
         None => Ok(C::default()),
-        Some(t) => serde_path_to_error::deserialize::<_, C>(toml::Value::Table(t.clone()))
-            .map_err(|e| {
+        Some(t) => {
+            serde_path_to_error::deserialize::<_, C>(toml::Value::Table(t.clone())).map_err(|e| {
                 // Name the key relative to the table (`controller.kp`) as the application expects.
                 let path = e.path().to_string();
                 let m = e.into_inner().to_string();
@@ -592,7 +592,8 @@ fn parse_table<C: PluginConfig>(table: Option<&toml::Table>) -> Result<C, TableE
                     (p, None) => p.to_string(),
                 };
                 TableError::Parse(format!("`{key}`: {m}"))
-            }),
+            })
+        }
     }
 }
 

@@ -582,7 +582,10 @@ impl Scenario {
                 // A flattened table (`[fault.<event>]`) loses the path inside it.
                 let path = path.map(|p| self.event_key(&p).unwrap_or(p));
                 let message = match path {
-                    Some(p) if !message.contains(&format!("`{p}`")) && key_on_line(&self.text, line).is_none() => {
+                    Some(p)
+                        if !message.contains(&format!("`{p}`"))
+                            && key_on_line(&self.text, line).is_none() =>
+                    {
                         format!("key `{p}`: {message}")
                     }
                     _ => message,
@@ -602,32 +605,36 @@ impl Scenario {
                 }
             });
         }
-        serde_path_to_error::deserialize::<_, ScenarioFile>(toml::Value::Table(self.doc.clone())).map_err(|e| {
-            let path = e.path().to_string();
-            let message = e.inner().message().trim().to_string();
-            let field = message.starts_with("unknown field") || message.starts_with("missing field");
-            let key = if field {
-                key_in_message(&message).map(|k| {
-                    if path == "." || path == k || path.ends_with(&format!(".{k}")) {
-                        if path == "." { k } else { path.clone() }
-                    } else {
-                        format!("{path}.{k}")
+        serde_path_to_error::deserialize::<_, ScenarioFile>(toml::Value::Table(self.doc.clone()))
+            .map_err(|e| {
+                let path = e.path().to_string();
+                let message = e.inner().message().trim().to_string();
+                let field =
+                    message.starts_with("unknown field") || message.starts_with("missing field");
+                let key = if field {
+                    key_in_message(&message).map(|k| {
+                        if path == "." || path == k || path.ends_with(&format!(".{k}")) {
+                            if path == "." { k } else { path.clone() }
+                        } else {
+                            format!("{path}.{k}")
+                        }
+                    })
+                } else {
+                    (path != ".").then(|| self.event_key(&path).unwrap_or(path))
+                };
+                let message = match &key {
+                    Some(k) if !message.contains(&format!("`{k}`")) => {
+                        format!("key `{k}`: {message}")
                     }
-                })
-            } else {
-                (path != ".").then(|| self.event_key(&path).unwrap_or(path))
-            };
-            let message = match &key {
-                Some(k) if !message.contains(&format!("`{k}`")) => format!("key `{k}`: {message}"),
-                _ => message,
-            };
-            AppError::Config {
-                file: self.origin.clone(),
-                line: key.as_deref().map(|k| self.line_of(k)).unwrap_or(0),
-                column: 0,
-                message,
-            }
-        })
+                    _ => message,
+                };
+                AppError::Config {
+                    file: self.origin.clone(),
+                    line: key.as_deref().map(|k| self.line_of(k)).unwrap_or(0),
+                    column: 0,
+                    message,
+                }
+            })
     }
 
     /// For an error serde reports at the flattened `fault` section: the key inside the first fault
@@ -645,7 +652,11 @@ impl Scenario {
                     .map(|e| {
                         let p = e.path().to_string();
                         let m = e.inner().to_string();
-                        let inner = if p == "." { key_in_message(&m) } else { Some(p) };
+                        let inner = if p == "." {
+                            key_in_message(&m)
+                        } else {
+                            Some(p)
+                        };
                         match inner {
                             Some(k) => format!("fault.{name}.{k}"),
                             None => format!("fault.{name}"),

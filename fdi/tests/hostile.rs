@@ -55,7 +55,11 @@ fn stderr(o: &Output) -> String {
 fn refused(args: &[&str], needles: &[&str]) -> String {
     let o = fdi(args);
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(2), "fdi {args:?}: want exit 2:\n{err}");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "fdi {args:?}: want exit 2:\n{err}"
+    );
     for n in needles {
         assert!(err.contains(n), "fdi {args:?}: stderr lacks `{n}`:\n{err}");
     }
@@ -109,7 +113,11 @@ fn nothing_left(dir: &Path, keep: &[&str]) {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .filter(|n| !keep.contains(&n.as_str()))
         .collect();
-    assert!(left.is_empty(), "left behind in {}: {left:?}", dir.display());
+    assert!(
+        left.is_empty(),
+        "left behind in {}: {left:?}",
+        dir.display()
+    );
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -143,17 +151,35 @@ fn budgets_refuse_with_the_estimate_before_any_work() {
     let sc = scenario(d.path(), "s.toml", "");
     let t0 = Instant::now();
     refused(
-        &["montecarlo", s(&sc), "--runs", "100000000", "--out", s(&out), "--quiet"],
+        &[
+            "montecarlo",
+            s(&sc),
+            "--runs",
+            "100000000",
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &["--runs 100000000", "GiB", "memory", "--force"],
     );
-    let values: Vec<String> = (0..1000).map(|i| format!("{}", 1.0 + i as f64 * 1e-3)).collect();
+    let values: Vec<String> = (0..1000)
+        .map(|i| format!("{}", 1.0 + i as f64 * 1e-3))
+        .collect();
     let sweep = format!(
         "[sweep]\nkey = \"fault.R.factor\"\nvalues = [{v}]\nkey2 = \"noise.std\"\nvalues2 = [{v}]\n",
         v = values.join(", ")
     );
     let sc2 = scenario(d.path(), "sweep.toml", &sweep);
     refused(
-        &["montecarlo", s(&sc2), "--runs", "10", "--out", s(&out), "--quiet"],
+        &[
+            "montecarlo",
+            s(&sc2),
+            "--runs",
+            "10",
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &["1000000 sweep point", "GiB", "--force"],
     );
     let long = d.path().join("long.toml");
@@ -174,10 +200,22 @@ fn derived_sample_counts_are_checked() {
         // 1e300 s at dt = 1e-4 is 1e304 samples, beyond 2^64 (and 2^53).
         ("horizon = 0.05", "horizon = 1e300", "tests.horizon"),
         ("horizon = 0.05", "horizon = 1e-300", "tests.horizon"),
-        ("estimate_window = 0.03", "estimate_window = 1e300", "report.estimate_window"),
-        ("reference_end = 0.08", "reference_end = 1e300", "tests.reference_end"),
+        (
+            "estimate_window = 0.03",
+            "estimate_window = 1e300",
+            "report.estimate_window",
+        ),
+        (
+            "reference_end = 0.08",
+            "reference_end = 1e300",
+            "tests.reference_end",
+        ),
         // A window that rounds to no sample.
-        ("reference_end = 0.08", "reference_end = 0.04000001", "tests.reference_end"),
+        (
+            "reference_end = 0.08",
+            "reference_end = 0.04000001",
+            "tests.reference_end",
+        ),
         ("onset = 0.12", "onset = 1e300", "fault.onset"),
         ("duration = 0.2", "duration = 1e300", "run.duration"),
     ] {
@@ -197,7 +235,15 @@ fn discretize_beyond_f64_exits_2_saying_why() {
     );
     assert!(!err.contains("null"), "{err}");
     // Order 9 at dt = 1e-40 (δ coefficients up to (1/dt)^9 = 1e360 without the exact Ω): finite.
-    let o = ok(&["discretize", "--num", "1", "--den", "1,1,1,1,1,1,1,1,1,1", "--dt", "1e-40"]);
+    let o = ok(&[
+        "discretize",
+        "--num",
+        "1",
+        "--den",
+        "1,1,1,1,1,1,1,1,1,1",
+        "--dt",
+        "1e-40",
+    ]);
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(!out.contains("null"), "{out}");
 }
@@ -217,13 +263,23 @@ fn no_excitation_is_reported_and_isolates_nothing() {
     let sc = scenario(d.path(), "s.toml", "");
     ok(&["run", s(&sc), "--out", s(&good), "--quiet"]);
     let v = summary(&good);
-    assert_eq!(v["identifiability"]["identifiable"], true, "{}", v["identifiability"]);
-    let kappa = v["identifiability"]["before"]["condition_number"].as_f64().unwrap();
-    assert!(kappa >= 1.0 && kappa < 1e8, "{kappa}");
+    assert_eq!(
+        v["identifiability"]["identifiable"], true,
+        "{}",
+        v["identifiability"]
+    );
+    let kappa = v["identifiability"]["before"]["condition_number"]
+        .as_f64()
+        .unwrap();
+    assert!((1.0..1e8).contains(&kappa), "{kappa}");
 
     // No excitation and no noise: the regressors stay exactly zero.
     let bad = d.path().join("bad");
-    let sc = scenario(d.path(), "z.toml", "[excitation]\namplitude = 0.0\n[noise]\nstd = 0.0\n");
+    let sc = scenario(
+        d.path(),
+        "z.toml",
+        "[excitation]\namplitude = 0.0\n[noise]\nstd = 0.0\n",
+    );
     let o = ok(&["run", s(&sc), "--out", s(&bad), "--quiet"]);
     let err = stderr(&o);
     assert!(err.contains("warning: not identifiable"), "{err}");
@@ -231,7 +287,10 @@ fn no_excitation_is_reported_and_isolates_nothing() {
     assert_eq!(v["identifiability"]["identifiable"], false);
     assert_eq!(v["isolated"], serde_json::json!([]));
     assert!(
-        v["isolation_error"].as_str().unwrap().contains("not identifiable"),
+        v["isolation_error"]
+            .as_str()
+            .unwrap()
+            .contains("not identifiable"),
         "{}",
         v["isolation_error"]
     );
@@ -272,38 +331,101 @@ fn csv_duplicates_and_huge_values_name_file_line_column() {
     let dup = d.path().join("dup.csv");
     std::fs::write(&dup, record(300).replacen("t,u,y", "u,y,u", 1)).unwrap();
     refused(
-        &["estimate", "--data", s(&dup), "--input", "u", "--output", "y", "--dt", "1e-3",
-          "--config", s(&cfg), "--out", s(&out), "--quiet"],
+        &[
+            "estimate",
+            "--data",
+            s(&dup),
+            "--input",
+            "u",
+            "--output",
+            "y",
+            "--dt",
+            "1e-3",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &["dup.csv", "`u` appears twice", "columns 1 and 3"],
     );
     let big = d.path().join("big.csv");
     let mut text = record(300);
     text = text.replacen("\n0.005,", "\n0.005,1e300,", 1);
-    let text = text.replacen("1e300,1,", "1e300,", 1).replacen("1e300,-1,", "1e300,", 1);
+    let text = text
+        .replacen("1e300,1,", "1e300,", 1)
+        .replacen("1e300,-1,", "1e300,", 1);
     std::fs::write(&big, text).unwrap();
     refused(
-        &["estimate", "--data", s(&big), "--input", "u", "--output", "y", "--time", "t",
-          "--config", s(&cfg), "--out", s(&out), "--quiet"],
+        &[
+            "estimate",
+            "--data",
+            s(&big),
+            "--input",
+            "u",
+            "--output",
+            "y",
+            "--time",
+            "t",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &["big.csv", "line 7", "column `u`", "1e300"],
     );
     // The time column is always required; the message does not suggest the flag already given.
     let gap = d.path().join("gap.csv");
     std::fs::write(&gap, record(300).replacen("\n0.005,", "\nNaN,", 1)).unwrap();
     let err = refused(
-        &["estimate", "--data", s(&gap), "--input", "u", "--output", "y", "--time", "t",
-          "--nan", "skip", "--config", s(&cfg), "--out", s(&out), "--quiet"],
+        &[
+            "estimate",
+            "--data",
+            s(&gap),
+            "--input",
+            "u",
+            "--output",
+            "y",
+            "--time",
+            "t",
+            "--nan",
+            "skip",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &["gap.csv", "line 7", "time column `t`"],
     );
     assert!(!err.contains("use `--nan skip`"), "{err}");
     let good = d.path().join("good.csv");
     std::fs::write(&good, record(300)).unwrap();
     let err = refused(
-        &["estimate", "--data", s(&good), "--input", "u", "--output", "y", "--dt", "1e308",
-          "--config", s(&cfg), "--out", s(&out), "--quiet"],
+        &[
+            "estimate",
+            "--data",
+            s(&good),
+            "--input",
+            "u",
+            "--output",
+            "y",
+            "--dt",
+            "1e308",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &["--dt = 1e308"],
     );
     assert!(!err.contains("run.duration"), "{err}");
-    nothing_left(d.path(), &["c.toml", "dup.csv", "big.csv", "gap.csv", "good.csv"]);
+    nothing_left(
+        d.path(),
+        &["c.toml", "dup.csv", "big.csv", "gap.csv", "good.csv"],
+    );
 }
 
 // ------------------------------------------------------------------------------------------------
@@ -316,11 +438,23 @@ fn an_output_folder_that_holds_an_input_or_is_a_file_is_refused() {
     let sc = scenario(d.path(), "s.toml", "");
     let (s0, s1) = (d.path().join("s0"), d.path().join("s1"));
     for (i, dir) in [&s0, &s1].into_iter().enumerate() {
-        ok(&["montecarlo", s(&sc), "--runs", "2", "--shard", &format!("{i}/2"),
-             "--out", s(dir), "--quiet"]);
+        ok(&[
+            "montecarlo",
+            s(&sc),
+            "--runs",
+            "2",
+            "--shard",
+            &format!("{i}/2"),
+            "--out",
+            s(dir),
+            "--quiet",
+        ]);
     }
     let before = std::fs::read(s0.join("shard.json")).unwrap();
-    refused(&["merge", s(&s0), s(&s1), "--out", s(&s0)], &["holds the input", "s0"]);
+    refused(
+        &["merge", s(&s0), s(&s1), "--out", s(&s0)],
+        &["holds the input", "s0"],
+    );
     assert_eq!(std::fs::read(s0.join("shard.json")).unwrap(), before);
 
     let rec = d.path().join("rec");
@@ -330,16 +464,43 @@ fn an_output_folder_that_holds_an_input_or_is_a_file_is_refused() {
     let cfg = d.path().join("c.toml");
     std::fs::write(&cfg, EST).unwrap();
     refused(
-        &["estimate", "--data", s(&data), "--input", "u", "--output", "y", "--time", "t",
-          "--config", s(&cfg), "--out", s(&rec), "--quiet", "--force"],
+        &[
+            "estimate",
+            "--data",
+            s(&data),
+            "--input",
+            "u",
+            "--output",
+            "y",
+            "--time",
+            "t",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&rec),
+            "--quiet",
+            "--force",
+        ],
         &["holds the input", "x.csv"],
     );
     assert_eq!(std::fs::read_to_string(&data).unwrap(), record(300));
 
     let file = d.path().join("a-file");
     std::fs::write(&file, "x").unwrap();
-    refused(&["run", s(&sc), "--out", s(&file), "--quiet"], &["is a file", "--out"]);
-    refused(&["run", s(&sc), "--out", &format!("{}/sub", s(&file)), "--quiet"], &["--out"]);
+    refused(
+        &["run", s(&sc), "--out", s(&file), "--quiet"],
+        &["is a file", "--out"],
+    );
+    refused(
+        &[
+            "run",
+            s(&sc),
+            "--out",
+            &format!("{}/sub", s(&file)),
+            "--quiet",
+        ],
+        &["--out"],
+    );
 }
 
 #[test]
@@ -357,7 +518,10 @@ fn a_read_only_output_folder_is_refused_before_the_run() {
         return;
     }
     let out = ro.join("out");
-    refused(&["run", s(&sc), "--out", s(&out), "--quiet"], &["cannot write", "--out"]);
+    refused(
+        &["run", s(&sc), "--out", s(&out), "--quiet"],
+        &["cannot write", "--out"],
+    );
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o755)).unwrap();
 }
 
@@ -454,7 +618,11 @@ fn input_caused_failures_exit_2_and_blame_the_right_key() {
 
 fn leaves(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
     for (k, v) in t {
-        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
         match v {
             toml::Value::Table(t) => leaves(&key, t, out),
             v => out.push((key, v.clone())),
@@ -498,7 +666,9 @@ fn targets(dir: &Path) -> Vec<Target> {
         if let toml::Value::Table(t) = v {
             let mut own = toml::Table::new();
             for (k, x) in t {
-                if !(x.is_table() && ["plant", "structure", "estimator", "tests"].contains(&sec.as_str())) {
+                if !(x.is_table()
+                    && ["plant", "structure", "estimator", "tests"].contains(&sec.as_str()))
+                {
                     own.insert(k.clone(), x.clone());
                 }
             }
@@ -506,7 +676,10 @@ fn targets(dir: &Path) -> Vec<Target> {
         }
     }
     for (k, _) in keys {
-        out.push(Target { base: base_doc(), key: k });
+        out.push(Target {
+            base: base_doc(),
+            key: k,
+        });
     }
     let infos: serde_json::Value =
         serde_json::from_slice(&ok(&["plugins", "--json"]).stdout).unwrap();
@@ -541,21 +714,36 @@ fn targets(dir: &Path) -> Vec<Target> {
                     "tests.enabled",
                     toml::Value::Array(vec![toml::Value::String(name.into())]),
                 ),
-                _ => set(&mut b, &format!("{section}.kind"), toml::Value::String(name.into())),
+                _ => set(
+                    &mut b,
+                    &format!("{section}.kind"),
+                    toml::Value::String(name.into()),
+                ),
             }
             let p = dir.join("probe.toml");
             std::fs::write(&p, toml::to_string(&b).unwrap()).unwrap();
-            let o = fdi(&["run", s(&p), "--out", s(&dir.join("probe-out")), "--quiet", "--force"]);
+            let o = fdi(&[
+                "run",
+                s(&p),
+                "--out",
+                s(&dir.join("probe-out")),
+                "--quiet",
+                "--force",
+            ]);
             if o.status.success() {
                 chosen = Some(b);
                 break;
             }
         }
-        let base = chosen.unwrap_or_else(|| panic!("no plant runs the {kind} `{name}` at its defaults"));
+        let base =
+            chosen.unwrap_or_else(|| panic!("no plant runs the {kind} `{name}` at its defaults"));
         let mut ks = Vec::new();
         leaves(&format!("{section}.{name}"), &defaults, &mut ks);
         for (k, _) in ks {
-            out.push(Target { base: base.clone(), key: k });
+            out.push(Target {
+                base: base.clone(),
+                key: k,
+            });
         }
     }
     out
@@ -685,11 +873,15 @@ fn flag_case() -> impl Strategy<Value = (Vec<String>, String)> {
         let strs = |a: &[&str]| a.iter().map(|x| x.to_string()).collect::<Vec<String>>();
         let mut args = match cmd {
             "run" => strs(&["run", "@S", "--quiet", "--out"]),
-            "montecarlo" if flag == "--runs" => strs(&["montecarlo", "@S", "--out", "@O", "--quiet"]),
+            "montecarlo" if flag == "--runs" => {
+                strs(&["montecarlo", "@S", "--out", "@O", "--quiet"])
+            }
             "montecarlo" => strs(&["montecarlo", "@S", "--out", "@O", "--quiet", "--runs", "2"]),
             "reproduce" => strs(&["reproduce", "--out", "@O", "--quiet"]),
-            "estimate" => strs(&["estimate", "--data", "@D", "--input", "u", "--output", "y",
-                                 "--config", "@C", "--out", "@O", "--quiet"]),
+            "estimate" => strs(&[
+                "estimate", "--data", "@D", "--input", "u", "--output", "y", "--config", "@C",
+                "--out", "@O", "--quiet",
+            ]),
             _ => strs(&["discretize"]),
         };
         if cmd == "discretize" {
@@ -792,7 +984,10 @@ fn apply(text: &str, m: &[Mutation]) -> Vec<u8> {
     let mut b = text.as_bytes().to_vec();
     for m in m {
         let lines = |b: &[u8]| -> Vec<String> {
-            String::from_utf8_lossy(b).lines().map(String::from).collect()
+            String::from_utf8_lossy(b)
+                .lines()
+                .map(String::from)
+                .collect()
         };
         match m {
             Mutation::Truncate(i) => b.truncate(*i % (b.len() + 1)),
@@ -803,9 +998,15 @@ fn apply(text: &str, m: &[Mutation]) -> Vec<u8> {
                 }
             }
             Mutation::Bom => b.splice(0..0, [0xEF, 0xBB, 0xBF]).for_each(drop),
-            Mutation::Crlf => b = String::from_utf8_lossy(&b).replace('\n', "\r\n").into_bytes(),
+            Mutation::Crlf => {
+                b = String::from_utf8_lossy(&b)
+                    .replace('\n', "\r\n")
+                    .into_bytes()
+            }
             Mutation::Separator(c) => {
-                b = String::from_utf8_lossy(&b).replace(',', &c.to_string()).into_bytes()
+                b = String::from_utf8_lossy(&b)
+                    .replace(',', &c.to_string())
+                    .into_bytes()
             }
             Mutation::DuplicateHeader => {
                 let mut l = lines(&b);
@@ -904,7 +1105,13 @@ fn staging(dir: &Path) -> Vec<PathBuf> {
 
 /// Starts `args`, waits until `ready` holds (or `wait` passed), sends `sig`, and checks exit 130
 /// with no staging folder and no output left.
-fn interrupt(dir: &Path, args: &[&str], sig: nix::sys::signal::Signal, ready: &dyn Fn() -> bool, wait: Duration) {
+fn interrupt(
+    dir: &Path,
+    args: &[&str],
+    sig: nix::sys::signal::Signal,
+    ready: &dyn Fn() -> bool,
+    wait: Duration,
+) {
     let mut child = spawn(args);
     let t0 = Instant::now();
     while !ready() && t0.elapsed() < wait {
@@ -925,10 +1132,22 @@ fn interrupt(dir: &Path, args: &[&str], sig: nix::sys::signal::Signal, ready: &d
     };
     let mut err = String::new();
     use std::io::Read;
-    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
     assert_eq!(st.code(), Some(130), "{args:?} after {sig}: {st}\n{err}");
-    assert!(staging(dir).is_empty(), "{args:?} after {sig}: {:?}", staging(dir));
-    assert!(!dir.join("out").exists(), "{args:?} after {sig}: output placed");
+    assert!(
+        staging(dir).is_empty(),
+        "{args:?} after {sig}: {:?}",
+        staging(dir)
+    );
+    assert!(
+        !dir.join("out").exists(),
+        "{args:?} after {sig}: output placed"
+    );
 }
 
 #[test]
@@ -947,7 +1166,13 @@ fn sigint_and_sigterm_remove_the_staging_folder_and_exit_130() {
     .unwrap();
     let has_staging = || !staging(&dir).is_empty();
     for sig in [SIGINT, SIGTERM] {
-        interrupt(&dir, &["run", s(&long), "--out", s(&out), "--quiet"], sig, &has_staging, LIMIT);
+        interrupt(
+            &dir,
+            &["run", s(&long), "--out", s(&out), "--quiet"],
+            sig,
+            &has_staging,
+            LIMIT,
+        );
     }
     // estimate on a long record.
     let data = dir.join("x.csv");
@@ -957,8 +1182,22 @@ fn sigint_and_sigterm_remove_the_staging_folder_and_exit_130() {
     for sig in [SIGINT, SIGTERM] {
         interrupt(
             &dir,
-            &["estimate", "--data", s(&data), "--input", "u", "--output", "y", "--dt", "1e-3",
-              "--config", s(&cfg), "--out", s(&out), "--quiet"],
+            &[
+                "estimate",
+                "--data",
+                s(&data),
+                "--input",
+                "u",
+                "--output",
+                "y",
+                "--dt",
+                "1e-3",
+                "--config",
+                s(&cfg),
+                "--out",
+                s(&out),
+                "--quiet",
+            ],
             sig,
             &has_staging,
             LIMIT,
@@ -969,7 +1208,15 @@ fn sigint_and_sigterm_remove_the_staging_folder_and_exit_130() {
     for sig in [SIGINT, SIGTERM] {
         interrupt(
             &dir,
-            &["montecarlo", s(&sc), "--runs", "100000", "--out", s(&out), "--quiet"],
+            &[
+                "montecarlo",
+                s(&sc),
+                "--runs",
+                "100000",
+                "--out",
+                s(&out),
+                "--quiet",
+            ],
             sig,
             &|| false,
             Duration::from_millis(500),

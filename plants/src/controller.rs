@@ -241,6 +241,10 @@ impl ClosedLoopLinear {
 
     /// The spectral radius max |λ|, or the eigenvalue routine's error.
     pub fn try_spectral_radius(&self) -> Result<f64, FdiError> {
-        Ok(self.try_poles()?.iter().map(|p| p.norm()).fold(0.0, f64::max))
+        Ok(self
+            .try_poles()?
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0, f64::max))
     }
 }

@@ -62,7 +62,10 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
     let dt = loaded.data.dt;
     let n = loaded.data.u.len();
     let from_data = if a.time.is_some() {
-        format!("the period of time column `{}`", a.time.as_deref().unwrap_or(""))
+        format!(
+            "the period of time column `{}`",
+            a.time.as_deref().unwrap_or("")
+        )
     } else {
         "--dt".to_string()
     };

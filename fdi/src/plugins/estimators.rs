@@ -276,10 +276,12 @@ fn check_common(gamma: f64, alpha: f64, form: OperatorForm) -> Result<(), Config
             ),
         ));
     }
-    if !(alpha >= MIN_ALPHA && alpha <= 1.0) {
+    if !(MIN_ALPHA..=1.0).contains(&alpha) {
         return Err(ConfigIssue::new(
             "alpha",
-            format!("must lie in [{MIN_ALPHA:e}, 1] (a gain below {MIN_ALPHA:e} stops the adaptation), got {alpha}"),
+            format!(
+                "must lie in [{MIN_ALPHA:e}, 1] (a gain below {MIN_ALPHA:e} stops the adaptation), got {alpha}"
+            ),
         ));
     }
     if form != OperatorForm::Delta && alpha != 1.0 {

@@ -140,7 +140,7 @@ impl MlvTable {
                 ));
             }
         };
-        if !(fastest * dt <= MAX_POLE_DT) {
+        if (fastest * dt).is_nan() || fastest * dt > MAX_POLE_DT {
             return Err(ConfigIssue::new(
                 self.culprit(),
                 format!(

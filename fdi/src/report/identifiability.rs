@@ -107,7 +107,7 @@ impl ExcitationObserver {
         let zero_regressors: Vec<usize> = d
             .iter()
             .enumerate()
-            .filter(|(_, x)| !(**x > 0.0))
+            .filter(|(_, x)| x.is_nan() || **x <= 0.0)
             .map(|(i, _)| i)
             .collect();
         let condition = if n == 0 || !zero_regressors.is_empty() {
@@ -156,7 +156,7 @@ impl ExcitationObserver {
                 why.push(format!(
                     "in {span} the excitation w is constant: without external excitation the loop carries only noise fed back through the controller, which does not identify the plant (set [excitation] amplitude > 0)"
                 ));
-            } else if !(w.condition_number.0 <= MAX_CONDITION) {
+            } else if w.condition_number.0.is_nan() || w.condition_number.0 > MAX_CONDITION {
                 why.push(format!(
                     "in {span} the normalised information matrix has condition number {:.3e} > {MAX_CONDITION:e}: the regressors are (nearly) collinear, the excitation is not persistent",
                     w.condition_number.0
@@ -276,7 +276,10 @@ mod tests {
         }
         let id = o.finish(2);
         assert!(!id.identifiable);
-        assert!(id.reason.as_deref().unwrap().contains("collinear"), "{id:?}");
+        assert!(
+            id.reason.as_deref().unwrap().contains("collinear"),
+            "{id:?}"
+        );
         // φ₁ ≡ 0.
         let mut o = ExcitationObserver::new((0, 50), (50, 100), 2);
         for k in 0..100 {
@@ -291,7 +294,10 @@ mod tests {
             feed(&mut o, k, &[(k as f64).sin(), (k as f64).cos()]);
         }
         let id = o.finish(2);
-        assert!(id.reason.as_deref().unwrap().contains("fewer than 20"), "{id:?}");
+        assert!(
+            id.reason.as_deref().unwrap().contains("fewer than 20"),
+            "{id:?}"
+        );
     }
 
     #[test]
@@ -309,7 +315,13 @@ mod tests {
                 decisions: &[] as &[Decision],
             };
             // w = 0.5 before, a ±1 square wave after (variance 1).
-            let w = if k < 50 { 0.5 } else if k % 2 == 0 { 1.0 } else { -1.0 };
+            let w = if k < 50 {
+                0.5
+            } else if k % 2 == 0 {
+                1.0
+            } else {
+                -1.0
+            };
             o.on_step(&Sample { w, u: 0.0, y: 0.0 }, &v).unwrap();
         }
         let id = o.finish(2);
@@ -317,7 +329,10 @@ mod tests {
         assert_eq!(id.after.excitation_variance.0, 1.0);
         assert!(!id.identifiable);
         let r = id.reason.unwrap();
-        assert!(r.contains("\"before\"") && r.contains("constant") && !r.contains("\"after\""), "{r}");
+        assert!(
+            r.contains("\"before\"") && r.contains("constant") && !r.contains("\"after\""),
+            "{r}"
+        );
     }
 
     #[test]
