@@ -567,3 +567,43 @@ fn loop_types_are_send_and_sync() {
     let _boxed: Box<dyn Plant> =
         Box::new(closed(MlvVariant::Paper, 1e-4, FaultSchedule::none(), 0.0));
 }
+
+/// nalgebra's uncapped Schur iteration spun forever on the loop of k_z = 1e20 (issue 12); the
+/// capped eigenvalues return within a bounded number of iterations, as a value or a typed error.
+#[test]
+fn extreme_constants_end_the_stability_check_with_a_typed_result() {
+    use fdi_plants::MlvParams;
+    let t0 = std::time::Instant::now();
+    for (kz, m) in [(1e20, 3.0), (1e300, 3.0), (58000.0, 1e-300)] {
+        let mlv = Mlv::new(MlvConfig {
+            params: MlvParams {
+                kz,
+                m,
+                ..MlvParams::default()
+            },
+            ..MlvConfig::default()
+        });
+        let Ok(mlv) = mlv else { continue };
+        match ClosedLoop::new(mlv, ClosedLoopConfig::default()) {
+            Ok(_) => panic!("k_z = {kz}, m = {m}: a loop this stiff cannot be stable at 0.1 ms"),
+            Err(FdiError::Unstable { .. } | FdiError::Numerical { .. }) => {}
+            Err(e) => panic!("k_z = {kz}, m = {m}: unexpected {e}"),
+        }
+    }
+    assert!(t0.elapsed() < std::time::Duration::from_secs(5), "{:?}", t0.elapsed());
+    // A non-finite matrix is refused before any iteration.
+    let a = nalgebra::DMatrix::from_row_slice(2, 2, &[1.0, f64::NAN, 0.0, 1.0]);
+    assert!(matches!(
+        fdi_plants::plant::eigenvalues(&a),
+        Err(FdiError::Numerical { .. })
+    ));
+    // By hand: [[0, 1], [−2, −3]] has eigenvalues −1 and −2.
+    let a = nalgebra::DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -2.0, -3.0]);
+    let mut ev: Vec<f64> = fdi_plants::plant::eigenvalues(&a)
+        .unwrap()
+        .iter()
+        .map(|z| z.re)
+        .collect();
+    ev.sort_by(f64::total_cmp);
+    assert!((ev[0] + 2.0).abs() < 1e-12 && (ev[1] + 1.0).abs() < 1e-12, "{ev:?}");
+}
