@@ -25,12 +25,14 @@ pub const CSV_NUMBER_BYTES: u64 = 24;
 pub const POINT_BYTES: u64 = 64 << 10;
 
 /// Memory of one Monte Carlo row ([`crate::montecarlo::RunRow`]): the struct, its per-test rows
-/// and its four parameter vectors, with allocator overhead.
+/// and its four parameter vectors, with allocator overhead. For the default three tests and
+/// paper2 this is 672 bytes; measured (max RSS of the debug binary, 400 against 10 000 rows of the
+/// short test scenario: 12.6 MB and 18.8 MB) about 660 bytes per row.
 pub fn row_bytes(exp: &Experiment) -> u64 {
     let tests = exp.tests.len() as u64;
     let model = exp.info().model_names.len() as u64;
     let physical = exp.info().physical_names.len() as u64;
-    128 + tests * 64 + 2 * 8 * (model + physical) + 4 * 32
+    256 + tests * 64 + 2 * 8 * (model + physical) + 4 * 32
 }
 
 /// Columns of one Monte Carlo `rows.csv` line.

@@ -205,3 +205,33 @@ impl AppError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_error_names_the_run_and_its_seed() {
+        let e = AppError::Internal("x".into()).in_run(17, crate::sim::RunKind::Fault, 42);
+        let m = e.to_string();
+        assert!(m.contains("run 17") && m.contains("master seed 42"), "{m}");
+        // Run 17 of the fault kind is generator stream 3·17 + 0 (crate::sim::stream).
+        assert!(m.contains("stream 51"), "{m}");
+        // Wrapping twice keeps the innermost run.
+        let again = e.in_run(3, crate::sim::RunKind::Null, 1).to_string();
+        assert_eq!(again, m);
+    }
+
+    #[test]
+    fn long_values_are_cut_in_messages() {
+        let long = "a".repeat(1000);
+        let m = shorten(&format!(
+            "key `plant.kind`: `{long}` is not registered; {long}"
+        ));
+        assert!(m.contains("key `plant.kind`"), "{m}");
+        assert_eq!(m.matches("… (1000 bytes)").count(), 2, "{m}");
+        assert!(m.len() < 600, "{}", m.len());
+        let short = "run.dt must be > 0, got `-1`";
+        assert_eq!(shorten(short), short);
+    }
+}

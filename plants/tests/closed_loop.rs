@@ -590,7 +590,11 @@ fn extreme_constants_end_the_stability_check_with_a_typed_result() {
             Err(e) => panic!("k_z = {kz}, m = {m}: unexpected {e}"),
         }
     }
-    assert!(t0.elapsed() < std::time::Duration::from_secs(5), "{:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < std::time::Duration::from_secs(5),
+        "{:?}",
+        t0.elapsed()
+    );
     // A non-finite matrix is refused before any iteration.
     let a = nalgebra::DMatrix::from_row_slice(2, 2, &[1.0, f64::NAN, 0.0, 1.0]);
     assert!(matches!(
@@ -605,5 +609,8 @@ fn extreme_constants_end_the_stability_check_with_a_typed_result() {
         .map(|z| z.re)
         .collect();
     ev.sort_by(f64::total_cmp);
-    assert!((ev[0] + 2.0).abs() < 1e-12 && (ev[1] + 1.0).abs() < 1e-12, "{ev:?}");
+    assert!(
+        (ev[0] + 2.0).abs() < 1e-12 && (ev[1] + 1.0).abs() < 1e-12,
+        "{ev:?}"
+    );
 }
