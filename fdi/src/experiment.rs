@@ -11,11 +11,13 @@ use std::sync::Arc;
 
 use fdi_tests::Reference;
 use fdi_tests::calibrate::CalibrationTarget as CalTarget;
-use fdi_traits::{FaultEvent, FaultKind, FaultSchedule, FaultShape, StructureInfo};
+use fdi_traits::{FaultEvent, FaultKind, FaultSchedule, FaultShape, FdiError, StructureInfo};
 
 use crate::engine::{DetectorFactory, ModelChoice};
 use crate::error::AppError;
-use crate::registry::{PlantSetup, Registry, Signals, TableError, TestContext, TestSetup};
+use crate::registry::{
+    PlantContext, PlantSetup, Registry, Signals, TableError, TestContext, TestSetup,
+};
 use crate::scenario::{
     CalibrationTarget, EventTable, ExcitationSection, Scenario, ScenarioFile, ShapeName,
 };
@@ -138,6 +140,22 @@ fn nonneg(key: &str, v: f64) -> Result<(), (String, String)> {
     }
 }
 
+/// A signal magnitude (noise σ, excitation amplitude, sensor-fault size): at most
+/// [`crate::recorded::MAX_MAGNITUDE`], beyond which the filters' squares overflow.
+fn magnitude(key: &str, v: f64) -> Result<(), (String, String)> {
+    let max = crate::recorded::MAX_MAGNITUDE;
+    if v.abs() <= max {
+        Ok(())
+    } else {
+        Err((
+            key.into(),
+            format!(
+                "{v:e} is beyond ±{max:e}, where the filters' squares overflow; use SI-scaled values"
+            ),
+        ))
+    }
+}
+
 /// Largest sample count a run may have (2^53: every sample index is exact as an f64).
 const MAX_SAMPLES: f64 = 9.007_199_254_740_992e15;
 
@@ -146,7 +164,7 @@ fn samples(key: &str, t: f64, dt: f64) -> Result<u64, (String, String)> {
     if !(0.0..=MAX_SAMPLES).contains(&n) {
         return Err((
             key.into(),
-            format!("{t} s at dt = {dt} s is {n} samples; at most 2^53 are allowed"),
+            format!("{t:e} s at run.dt = {dt:e} s is {n:e} samples; at most 2^53 are allowed"),
         ));
     }
     Ok(n as u64)
@@ -177,8 +195,9 @@ impl Experiment {
                     file: origin.clone(),
                     line: sc.line_of(&full).max(sc.line_of(path)),
                     column: 0,
-                    message: if key.is_some() {
-                        format!("key `{full}`: {m}")
+                    message: if let Some(k) = &key {
+                        let rest = m.strip_prefix(&format!("`{k}`: ")).unwrap_or(&m);
+                        format!("key `{full}`: {rest}")
                     } else {
                         format!("in `[{path}]`: {m}")
                     },
@@ -204,7 +223,9 @@ impl Experiment {
         if steps < 2 {
             return Err(value((
                 "run.duration".into(),
-                format!("gives {steps} samples at dt = {dt}; need at least 2"),
+                format!(
+                    "{duration:e} s gives {steps} samples at run.dt = {dt:e} s; need at least 2"
+                ),
             )));
         }
         let seed = ov.seed.unwrap_or(file.run.seed);
@@ -231,14 +252,46 @@ impl Experiment {
 
         // [noise], [excitation]
         nonneg("noise.std", file.noise.std).map_err(value)?;
+        magnitude("noise.std", file.noise.std).map_err(value)?;
         let x = &file.excitation;
         nonneg("excitation.amplitude", x.amplitude).map_err(value)?;
+        magnitude("excitation.amplitude", x.amplitude).map_err(value)?;
         pos("excitation.chip_period", x.chip_period).map_err(value)?;
         pos("excitation.frequency", x.frequency).map_err(value)?;
+        // Built once now, so that its own checks (a PRBS chip of at least one sample, …) name the
+        // scenario key rather than fail in the first run.
+        fdi_plants::excitation::Excitation::new(&crate::sim::excitation_config(x, 0), dt).map_err(
+            |e| {
+                value(match e {
+                    FdiError::InvalidConfig { field, reason } => (
+                        format!("excitation.{}", field.rsplit('.').next().unwrap_or(field)),
+                        reason,
+                    ),
+                    e => ("excitation".into(), e.to_string()),
+                })
+            },
+        )?;
 
         // [fault]
         let (faults, fault_sample) =
             fault_schedule(&file, plant.fault_parameters(), dt, steps).map_err(value)?;
+
+        // Build the plant once now (fault-free, then each fault event alone, then all of them), so
+        // that an unstable loop or constants without a model are refused up front with the key
+        // that causes them.
+        trial_builds(plant.as_ref(), plant_kind, &faults, dt, file.noise.std).map_err(
+            |(key, reason, unstable)| {
+                if unstable {
+                    AppError::UnstableLoop {
+                        file: origin.clone(),
+                        key,
+                        reason,
+                    }
+                } else {
+                    value((key, reason))
+                }
+            },
+        )?;
 
         // [structure], [estimator]
         let structure_kind = if file.structure.kind.is_empty() {
@@ -307,10 +360,37 @@ impl Experiment {
                 ),
             )));
         }
-        let reference = Reference::seconds(t.reference_start, t.reference_end, dt)?;
         let monitor_start = samples("tests.reference_end", t.reference_end, dt).map_err(value)?;
+        if monitor_start >= steps {
+            return Err(value((
+                "tests.reference_end".into(),
+                format!(
+                    "the reference window [tests.reference_start, tests.reference_end) = [{}, {}) s ends at or after the end of the run (run.duration = {} s, {steps} samples at dt = {dt} s): nothing would be monitored; end it earlier or lengthen the run",
+                    t.reference_start, t.reference_end, duration
+                ),
+            )));
+        }
+        let reference = Reference::seconds(t.reference_start, t.reference_end, dt)?;
+        if reference.n_ref() == Some(0) {
+            return Err(value((
+                "tests.reference_end".into(),
+                format!(
+                    "the reference window [{}, {}) s holds no sample at dt = {dt} s",
+                    t.reference_start, t.reference_end
+                ),
+            )));
+        }
         pos("tests.horizon", t.horizon).map_err(value)?;
         let horizon = samples("tests.horizon", t.horizon, dt).map_err(value)?;
+        if horizon == 0 {
+            return Err(value((
+                "tests.horizon".into(),
+                format!(
+                    "{} s is less than half a sample at dt = {dt} s: no alarm could count as a detection",
+                    t.horizon
+                ),
+            )));
+        }
         let ctx = TestContext {
             dt,
             reference,
@@ -437,6 +517,18 @@ impl Experiment {
         })
     }
 
+    /// A detector failure during a simulated run of this experiment, with the keys whose values
+    /// cause it ([`AppError::numerical_input`]).
+    pub fn blame_numerics(&self, e: AppError) -> AppError {
+        let s = self.model.structure.name;
+        let est = self.model.estimator.name;
+        e.numerical_input(|| {
+            format!(
+                "the values do not fit the signals: check structure.{s}.p0, structure.{s}.y_scale and structure.{s}.u_scale (the typical output and input magnitudes) against noise.std, excitation.amplitude and the plant's constants, and the estimator's settings (estimator.{est})"
+            )
+        })
+    }
+
     /// The structure's names.
     pub fn info(&self) -> &StructureInfo {
         self.factory.info()
@@ -489,6 +581,84 @@ impl Experiment {
             },
         )
     }
+}
+
+/// The dotted key an error of the plant's `build` names: its field in full (`plant.mlv.controller`),
+/// a field of the plant's table, or else `fallback`.
+/// The third item says whether the loop is unstable (or has no stability check).
+fn plant_issue(e: FdiError, kind: &str, fallback: &str) -> (String, String, bool) {
+    match e {
+        FdiError::InvalidConfig { field, reason } if field.contains('.') => {
+            (field.into(), reason, false)
+        }
+        FdiError::InvalidConfig { field, reason } => {
+            (format!("plant.{kind}.{field}"), reason, false)
+        }
+        FdiError::Unstable { what, reason } => {
+            // `what` may name the key: "closed loop (plant.mlv.controller)".
+            let key = what
+                .split_once('(')
+                .and_then(|(_, k)| k.strip_suffix(')'))
+                .unwrap_or(fallback)
+                .to_string();
+            // The library's hint (`allow_unstable`) is no scenario key.
+            let reason: Vec<&str> = reason
+                .split("; ")
+                .filter(|part| !part.contains("allow_unstable"))
+                .collect();
+            (key, format!("is unstable: {}", reason.join("; ")), true)
+        }
+        e => (fallback.to_string(), e.to_string(), false),
+    }
+}
+
+/// Builds the plant fault-free, with each fault event alone and with all of them; the first failure
+/// names its key (a fault event's failure names the event's table).
+fn trial_builds(
+    plant: &dyn PlantSetup,
+    kind: &str,
+    faults: &FaultSchedule,
+    dt: f64,
+    noise_std: f64,
+) -> Result<(), (String, String, bool)> {
+    let build = |f: FaultSchedule| {
+        plant
+            .build(&PlantContext {
+                dt,
+                faults: f,
+                noise_std,
+            })
+            .map(|_| ())
+    };
+    build(FaultSchedule::none()).map_err(|e| plant_issue(e, kind, &format!("plant.{kind}")))?;
+    for ev in &faults.events {
+        let (name, what) = match &ev.kind {
+            FaultKind::Parameter { name, .. } => (name.clone(), "factor"),
+            FaultKind::SensorBias { .. } => ("sensor_bias".into(), "value"),
+            FaultKind::SensorDrift { .. } => ("sensor_drift".into(), "rate"),
+            FaultKind::SensorStuck => ("sensor_stuck".into(), "onset"),
+            FaultKind::SensorDropout => ("sensor_dropout".into(), "onset"),
+        };
+        build(FaultSchedule::new(vec![ev.clone()])).map_err(|e| {
+            let (_, reason, unstable) = plant_issue(e, kind, "");
+            (
+                format!("fault.{name}.{what}"),
+                format!("with this fault the plant cannot be simulated: {reason}"),
+                unstable,
+            )
+        })?;
+    }
+    if faults.events.len() > 1 {
+        build(faults.clone()).map_err(|e| {
+            let (_, reason, unstable) = plant_issue(e, kind, "");
+            (
+                "fault".to_string(),
+                format!("with all fault events together the plant cannot be simulated: {reason}"),
+                unstable,
+            )
+        })?;
+    }
+    Ok(())
 }
 
 /// The full-size factor of parameter `p` in the scenario's fault (1 when it has no event).
@@ -577,6 +747,7 @@ fn fault_schedule(
                     if !v.is_finite() {
                         return Err((format!("{key}.value"), format!("must be finite, got {v}")));
                     }
+                    magnitude(&format!("{key}.value"), v)?;
                     if v == 0.0 {
                         continue;
                     }
@@ -593,6 +764,7 @@ fn fault_schedule(
                     if !r.is_finite() {
                         return Err((format!("{key}.rate"), format!("must be finite, got {r}")));
                     }
+                    magnitude(&format!("{key}.rate"), r)?;
                     if r == 0.0 {
                         continue;
                     }

@@ -412,7 +412,14 @@ fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
     }
     // A little room at both ends so end points and markers are not cut by the frame.
     let pad = 0.02 * (x.1 - x.0);
+    // Axis ranges stay finite and inside [1e-300, 1e300] in magnitude: plotters' tick search
+    // does not return for an infinite or zero log bound (a threshold h = 1e308 or 5e-324).
+    const BIG: f64 = 1e300;
     let (x0, x1) = panel.x_range.unwrap_or((x.0 - pad, x.1 + pad));
+    let (x0, x1) = (
+        x0.clamp(-BIG, BIG),
+        x1.clamp(-BIG, BIG).max(x0.clamp(-BIG, BIG) + 1e-12),
+    );
     if let Some((a, b)) = panel.y_range {
         return (x0, x1, a, b);
     }
@@ -420,14 +427,22 @@ fn range(panel: &Panel<'_>) -> (f64, f64, f64, f64) {
         if y.1 <= y.0 {
             y = (y.0 / 2.0, y.1 * 2.0);
         }
-        (x0, x1, y.0 / 1.5, y.1 * 1.5)
+        let lo = (y.0 / 1.5).clamp(1.0 / BIG, BIG / 10.0);
+        let hi = (y.1 * 1.5).clamp(lo * 10.0, BIG);
+        (x0, x1, lo, hi)
     } else {
-        let pad = if y.1 > y.0 {
-            0.06 * (y.1 - y.0)
+        let (y0, y1) = (y.0.clamp(-BIG, BIG), y.1.clamp(-BIG, BIG));
+        let pad = if y1 > y0 {
+            0.06 * (y1 - y0)
         } else {
-            0.5 * y.0.abs().max(1e-12)
+            0.5 * y0.abs().max(1e-12)
         };
-        (x0, x1, y.0 - pad, y.1 + pad)
+        (
+            x0,
+            x1,
+            (y0 - pad).max(-BIG),
+            (y1 + pad).min(BIG).max((y0 - pad).max(-BIG) + 1e-12),
+        )
     }
 }
 

@@ -106,11 +106,23 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
         let args = match Args::try_parse_from(args) {
             Ok(a) => a,
             Err(e) => {
-                // clap prints help/version to stdout (exit 0) and errors to stderr (exit 2).
-                let _ = e.print();
+                // clap prints help/version to stdout (exit 0) and errors to stderr (exit 2); an
+                // error echoes the bad value, which is cut when it is huge.
+                if e.use_stderr() {
+                    eprint!("{}", crate::error::shorten(&e.render().to_string()));
+                } else {
+                    let _ = e.print();
+                }
                 return ExitCode::from(e.exit_code().clamp(0, 255) as u8);
             }
         };
+        // SIGINT/SIGTERM: remove the staging folders (a commit in progress finishes first) and exit
+        // with 130. Installed once per process; a second `main_from` keeps the first handler.
+        let _ = ctrlc::set_handler(|| {
+            crate::output::interrupted();
+            eprintln!("interrupted: unfinished outputs removed");
+            std::process::exit(130);
+        });
         match self.execute(args.command) {
             Ok(()) => ExitCode::SUCCESS,
             Err(AppError::Io { source, .. }) if source.kind() == std::io::ErrorKind::BrokenPipe => {
@@ -118,7 +130,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 ExitCode::SUCCESS
             }
             Err(e) => {
-                eprintln!("error: {e}");
+                eprintln!("error: {}", crate::error::shorten(&e.to_string()));
                 ExitCode::from(e.exit_code().clamp(0, 255) as u8)
             }
         }
@@ -154,6 +166,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 force,
                 ..
             } => {
+                crate::output::preflight(&out, force, &[])?;
                 let sc = Scenario::default_scenario();
                 let exp = Experiment::resolve(
                     reg,
@@ -185,6 +198,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 force,
                 ..
             } => {
+                crate::output::preflight(&out, force, &[&scenario])?;
                 let sc = Scenario::load(&scenario)?;
                 let exp = Experiment::resolve(reg, &sc, Overrides::default())?;
                 simulate_into(&exp, &out, quiet, force)
@@ -239,6 +253,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
             Command::Wordlength {
                 out, quiet, force, ..
             } => {
+                crate::output::preflight(&out, force, &[])?;
                 let cfg = crate::wordlength::WordlengthConfig::default();
                 let r = crate::wordlength::wordlength_with(&cfg, &out, quiet, force)?;
                 if !quiet {
@@ -324,16 +339,16 @@ pub enum Command {
         #[arg(long, default_value = "out/reproduce")]
         out: PathBuf,
         /// Master seed (overrides the default scenario's).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
         /// Run length in s (overrides the default 3 s; for quick looks).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         duration: Option<f64>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
         /// Figures as PNG (default) or SVG (vector, for papers).
@@ -354,7 +369,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
         /// Figures as PNG (default) or SVG (vector, for papers).
@@ -379,7 +394,12 @@ pub enum Command {
         #[arg(long)]
         output: String,
         /// Sampling period, s (or give --time).
-        #[arg(long, conflicts_with = "time", required_unless_present = "time")]
+        #[arg(
+            long,
+            conflicts_with = "time",
+            required_unless_present = "time",
+            allow_hyphen_values = true
+        )]
         dt: Option<f64>,
         /// Time column, s (uniformly sampled).
         #[arg(long)]
@@ -397,7 +417,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
         /// Figures as PNG (default) or SVG (vector, for papers).
@@ -415,16 +435,16 @@ pub enum Command {
         /// Scenario file (TOML); may contain a [sweep] section.
         scenario: PathBuf,
         /// Runs per kind (fault and fault-free) and sweep point.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         runs: u64,
         /// Master seed (overrides run.seed).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
         /// Worker threads (default: all cores).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         threads: Option<usize>,
         /// Run only shard I of N (run indices i with i mod N = I), e.g. 0/4.
-        #[arg(long, default_value = "0/1")]
+        #[arg(long, default_value = "0/1", allow_hyphen_values = true)]
         shard: String,
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]
@@ -433,7 +453,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
         /// Figures as PNG (default) or SVG (vector, for papers).
@@ -455,7 +475,7 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
         /// Figures as PNG (default) or SVG (vector, for papers).
@@ -476,7 +496,7 @@ pub enum Command {
         #[arg(long)]
         allow_mixed_versions: bool,
         /// Write into a non-empty output directory that holds no fdi outputs (no .fdi-outputs.json),
-        /// keeping its other files.
+        /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
         /// Figures as PNG (default) or SVG (vector, for papers).
