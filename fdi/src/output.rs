@@ -52,6 +52,29 @@ pub struct Staged {
     tmp: PathBuf,
     force: bool,
     committed: bool,
+    /// The folders above `target` that this set created (outermost first), removed again if it
+    /// is dropped and they are empty.
+    created: Vec<PathBuf>,
+}
+
+/// The ancestors of `dir` (itself included) that do not exist yet, outermost first.
+fn missing_ancestors(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = dir
+        .ancestors()
+        .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+        .map(Path::to_path_buf)
+        .collect();
+    v.reverse();
+    v
+}
+
+/// Removes the folders of `created` (outermost first) that are empty, innermost first.
+fn remove_created(created: &[PathBuf]) {
+    for d in created.iter().rev() {
+        if fs::remove_dir(d).is_err() {
+            break;
+        }
+    }
 }
 
 /// Staging folders alive in this process (removed by [`interrupted`]). Held during a commit, so an
@@ -252,7 +275,11 @@ impl Staged {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        fs::create_dir_all(parent).map_err(|e| writable_error(parent, e))?;
+        let created = missing_ancestors(parent);
+        fs::create_dir_all(parent).map_err(|e| {
+            remove_created(&created);
+            writable_error(parent, e)
+        })?;
         let name = target
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -263,7 +290,10 @@ impl Staged {
         if tmp.exists() {
             fs::remove_dir_all(&tmp).map_err(|e| AppError::io(&tmp, e))?;
         }
-        fs::create_dir_all(&tmp).map_err(|e| writable_error(parent, e))?;
+        if let Err(e) = fs::create_dir_all(&tmp) {
+            remove_created(&created);
+            return Err(writable_error(parent, e));
+        }
         l.push(tmp.clone());
         drop(l);
         Ok(Staged {
@@ -271,6 +301,7 @@ impl Staged {
             tmp,
             force,
             committed: false,
+            created,
         })
     }
 
@@ -363,6 +394,7 @@ impl Drop for Staged {
             let mut l = live();
             remove_tree(&self.tmp);
             l.retain(|d| d != &self.tmp);
+            remove_created(&self.created);
         }
     }
 }
@@ -370,6 +402,23 @@ impl Drop for Staged {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_refused_target_leaves_no_folder_it_created() {
+        // The final name is too long for the file system (ENAMETOOLONG); the two folders above it
+        // did not exist and must not be left behind.
+        let d = tempfile::tempdir().unwrap();
+        let target = d.path().join("a").join("b").join("9".repeat(400));
+        assert!(Staged::new(&target, false).is_err());
+        assert!(
+            !d.path().join("a").exists(),
+            "a folder created for the refused set is left"
+        );
+        // A set dropped without commit removes them too.
+        let target = d.path().join("c").join("out");
+        drop(Staged::new(&target, false).unwrap());
+        assert!(!d.path().join("c").exists());
+    }
 
     fn names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = fs::read_dir(dir)
