@@ -11,6 +11,7 @@
 //! | the per-sample chain | [`engine`] (type erasure once per experiment), [`detector`] (the runner owns the loop), [`observe`] (observers record), [`sim`] (simulated sources) |
 //! | studies and reports | [`run`] (one run and its outputs), [`calibration`], [`montecarlo`] (studies, merge), [`report`] (typed `summary.json`, figures), [`recorded`], [`wordlength`] |
 //! | the command line | [`commands`] ([`Cli`]: register plug-ins, get every subcommand) |
+//! | bindings | [`api`] (in-memory runs, estimation on arrays, cancellation: the Python package) |
 //!
 //! Dependencies point down: commands → run / montecarlo / report → engine / detector / observe /
 //! sim → registry; nothing imports the commands.
@@ -44,6 +45,7 @@
 //! `examples/two-tank` crate adds a plant and a residual test and gets `run`, `montecarlo`, `merge`
 //! and the figures from `fdi::Cli::default().plant::<TwoTank>().test::<Ewma>().main()`.
 
+pub mod api;
 pub mod calibration;
 pub mod commands;
 pub mod detector;

@@ -7,11 +7,12 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use crate::api::{Control, RecordedSlice};
 use crate::calibration::{bank_with_calibration, calibrate};
 use crate::detector::{Observer, Recorded, Sample, Source, StepView};
 use crate::error::AppError;
 use crate::experiment::Experiment;
-use crate::observe::{DetectionTracker, SeriesRecorder, TrajectoryCsv, WindowMeans};
+use crate::observe::{DetectionTracker, SeriesRecorder, TrajectoryCsv, Twin, WindowMeans};
 use crate::output::Staged;
 use crate::progress::Progress;
 use crate::registry::Signals;
@@ -20,7 +21,7 @@ use crate::report::{CalibrationReport, PluginsUsed, RunFacts, RunSummary, TestFa
 use crate::sim::{RunKind, SimSource};
 
 /// Where a run's signals come from.
-pub enum Input {
+pub enum Input<'a> {
     /// Simulate the experiment's plant (run 0 of the fault kind).
     Simulated,
     /// Recorded data, with the labels of its columns.
@@ -30,6 +31,15 @@ pub enum Input {
         /// Labels and units of its input and output columns.
         signals: Signals,
         /// The sample splitting "before" and "after" (a fault marked by the user), if any.
+        split: Option<u64>,
+    },
+    /// Recorded data borrowed from the caller (the Python binding's arrays, not copied).
+    Borrowed {
+        /// The data.
+        data: RecordedSlice<'a>,
+        /// Labels and units of its input and output columns.
+        signals: Signals,
+        /// The sample splitting "before" and "after", if any.
         split: Option<u64>,
     },
 }
@@ -73,74 +83,119 @@ pub fn scenario_json(exp: &Experiment) -> serde_json::Value {
     serde_json::to_value(&exp.scenario.doc).unwrap_or(serde_json::Value::Null)
 }
 
-/// Runs the experiment once and writes its outputs into `out` (atomically, as one output set:
-/// [`crate::output::Staged`]). `force` writes into a non-empty `out` that holds no fdi outputs
-/// (refused with exit code 2 otherwise).
-pub fn run_experiment(
+/// What a run computed, before anything is written: its summary and what its figures need.
+#[derive(Debug)]
+pub struct RunResult {
+    /// The summary (as written to `summary.json`).
+    pub summary: RunSummary,
+    /// The decimated series behind the figures.
+    pub series: SeriesRecorder,
+    /// The facts the summary was made of.
+    pub facts: RunFacts,
+    /// Labels of the figures.
+    pub labels: FigureLabels,
+}
+
+/// What a run's trajectory holds, per sample (the columns of `trajectory.csv`): given to the sink
+/// of [`run_observed`] before the first sample.
+#[derive(Debug)]
+pub struct TrajectoryLayout<'a> {
+    /// Sampling period, s.
+    pub dt: f64,
+    /// Samples the run will have.
+    pub steps: u64,
+    /// Number of estimated parameters (φ and θ̂ columns).
+    pub n_theta: usize,
+    /// The structure's model parameter names.
+    pub model_names: &'a [&'static str],
+    /// The nominal tests' names (bank order).
+    pub test_names: &'a [String],
+    /// How each test's calibrated threshold is evaluated.
+    pub twins: &'a [Twin],
+}
+
+/// Runs the experiment once — the one run loop of `fdi run`, `fdi estimate` and the Python
+/// binding — with `sink` (made from the trajectory's layout, after calibration) seeing every
+/// sample. Nothing is written here. `control` can cancel the run (checked every
+/// [`crate::api::CHECK_EVERY`] samples) and counts its samples.
+pub fn run_observed<S: Observer>(
     exp: &Experiment,
-    input: Input,
-    out: &Path,
+    input: Input<'_>,
     progress: Progress,
-    force: bool,
-) -> Result<RunOutcome, AppError> {
+    control: &Control,
+    sink: impl FnOnce(&TrajectoryLayout<'_>) -> Result<S, AppError>,
+) -> Result<(RunResult, S), AppError> {
+    control.check()?;
     let simulated = matches!(input, Input::Simulated);
     let cal = if simulated {
         calibrate(exp, &progress)?
     } else {
         None
     };
+    control.check()?;
     let n = exp.tests.len();
     let (bank, twins) = bank_with_calibration(exp, cal.as_deref());
     let mut det = exp.factory.make(&bank)?;
     let names: Vec<String> = det.test_names()[..n].to_vec();
     let info = exp.info().clone();
     let n_theta = exp.n_params();
-    let (mut src, steps, split, signals): (Box<dyn Source>, u64, Option<u64>, Signals) = match input
-    {
-        Input::Simulated => (
-            Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
-            exp.steps,
-            exp.fault_sample,
-            exp.signals.clone(),
-        ),
-        Input::Recorded {
-            data,
-            signals,
-            split,
-        } => {
-            let n = data.u.len() as u64;
-            (Box::new(data), n, split, signals)
-        }
-    };
+    let (mut src, steps, split, signals): (Box<dyn Source + '_>, u64, Option<u64>, Signals) =
+        match input {
+            Input::Simulated => (
+                Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
+                exp.steps,
+                exp.fault_sample,
+                exp.signals.clone(),
+            ),
+            Input::Recorded {
+                data,
+                signals,
+                split,
+            } => {
+                let n = data.u.len() as u64;
+                (Box::new(data), n, split, signals)
+            }
+            Input::Borrowed {
+                data,
+                signals,
+                split,
+            } => {
+                let n = data.len() as u64;
+                (Box::new(data), n, split, signals)
+            }
+        };
     let dt = src.dt();
     let win = exp.estimate_window;
     let split = split.filter(|&s| s < steps);
     let before_end = split.unwrap_or_else(|| exp.monitor_start.min(steps));
     let before = (before_end.saturating_sub(win), before_end);
     let after = (steps.saturating_sub(win), steps);
-    let staged = Staged::new(out, force)?;
-    let traj_path = staged.path("trajectory.csv");
-    let file = File::create(&traj_path).map_err(|e| AppError::io(&traj_path, e))?;
-    let mut traj = TrajectoryCsv::new(
-        BufWriter::with_capacity(1 << 20, file),
-        &traj_path.display().to_string(),
+    let mut traj = sink(&TrajectoryLayout {
         dt,
+        steps,
         n_theta,
-        info.model_names,
-        &names,
-        twins.clone(),
-    )?;
+        model_names: info.model_names,
+        test_names: &names,
+        twins: &twins,
+    })?;
     let mut means = WindowMeans::new(before, after, n_theta, info.model_names.len());
     let mut tracker = DetectionTracker::new(exp.monitor_start, split, exp.horizon, twins.clone());
     let mut series = SeriesRecorder::new(steps, dt, 6000, info.model_names.len(), n);
     let mut prog = ProgressObserver(progress.bar(steps, "run"));
+    let mut ctl = control.observer();
     det.run(
         src.as_mut(),
         steps,
-        &mut [&mut traj, &mut means, &mut tracker, &mut series, &mut prog],
+        &mut [
+            &mut traj,
+            &mut means,
+            &mut tracker,
+            &mut series,
+            &mut prog,
+            &mut ctl,
+        ],
     )?;
     prog.0.finish_and_clear();
-    traj.finish()?;
 
     let physical = |w: usize| -> Result<Vec<f64>, String> {
         let th = means
@@ -189,9 +244,6 @@ pub fn run_experiment(
         det.missing(),
         scenario_json(exp),
     );
-    let doc = serde_json::to_string_pretty(&summary)
-        .map_err(|e| AppError::Internal(format!("summary.json: {e}")))?;
-    staged.write("summary.json", doc.as_bytes())?;
     let labels = FigureLabels {
         model_units: exp.model_units.clone(),
         tests: exp
@@ -201,7 +253,53 @@ pub fn run_experiment(
             .collect(),
         signals,
     };
-    figures(&staged.path(""), &series, &facts, &labels)?;
+    Ok((
+        RunResult {
+            summary,
+            series,
+            facts,
+            labels,
+        },
+        traj,
+    ))
+}
+
+/// Runs the experiment once and writes its outputs into `out` (atomically, as one output set:
+/// [`crate::output::Staged`]). `force` writes into a non-empty `out` that holds no fdi outputs
+/// (refused with exit code 2 otherwise).
+pub fn run_experiment(
+    exp: &Experiment,
+    input: Input<'_>,
+    out: &Path,
+    progress: Progress,
+    force: bool,
+) -> Result<RunOutcome, AppError> {
+    let mut staged = None;
+    let (r, traj) = run_observed(exp, input, progress, &Control::new(), |l| {
+        let st = Staged::new(out, force)?;
+        let traj_path = st.path("trajectory.csv");
+        let file = File::create(&traj_path).map_err(|e| AppError::io(&traj_path, e))?;
+        let traj = TrajectoryCsv::new(
+            BufWriter::with_capacity(1 << 20, file),
+            &traj_path.display().to_string(),
+            l.dt,
+            l.n_theta,
+            l.model_names,
+            l.test_names,
+            l.twins.to_vec(),
+        )?;
+        staged = Some(st);
+        Ok(traj)
+    })?;
+    traj.finish()?;
+    let staged = staged.ok_or_else(|| AppError::Internal("the run wrote no trajectory".into()))?;
+    let doc = serde_json::to_string_pretty(&r.summary)
+        .map_err(|e| AppError::Internal(format!("summary.json: {e}")))?;
+    staged.write("summary.json", doc.as_bytes())?;
+    figures(&staged.path(""), &r.series, &r.facts, &r.labels)?;
     let out = staged.commit()?;
-    Ok(RunOutcome { summary, out })
+    Ok(RunOutcome {
+        summary: r.summary,
+        out,
+    })
 }

@@ -28,6 +28,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use crate::api::Control;
 use crate::calibration::{bank_with_calibration, calibrate};
 use crate::error::AppError;
 use crate::experiment::Experiment;
@@ -204,6 +205,7 @@ fn simulate_point(
     point: usize,
     opts: &StudyOptions,
     bar: &indicatif::ProgressBar,
+    control: &Control,
 ) -> Result<PointResult, AppError> {
     let n = exp.tests.len();
     let cal = calibrate(exp, &Progress::new(true))?;
@@ -230,6 +232,7 @@ fn simulate_point(
         .par_iter()
         .map(|&(i, kind)| -> Result<RunRow, AppError> {
             let go = || -> Result<RunRow, AppError> {
+                control.check()?;
                 let mut det = exp.factory.make(&bank)?;
                 let mut src = SimSource::new(exp, i, kind)?;
                 let fault = (kind == RunKind::Fault)
@@ -242,10 +245,11 @@ fn simulate_point(
                     _ => (monitor, steps),
                 };
                 let mut scores = ScoreTracker::new(from, to, n);
+                let mut ctl = control.observer();
                 det.run(
                     &mut src,
                     steps,
-                    &mut [&mut tracker, &mut means, &mut scores],
+                    &mut [&mut tracker, &mut means, &mut scores, &mut ctl],
                 )?;
                 let delay = |o: &fdi_tests::metrics::RunOutcome| match o.detection_delay {
                     Some(d) => d as f64 * dt,
@@ -320,6 +324,17 @@ fn simulate_point(
 
 /// Runs the study (this shard) and returns it, without writing.
 pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result<Study, AppError> {
+    simulate_with(reg, exp, opts, &Control::new())
+}
+
+/// [`simulate`] that `control` can cancel (checked at the start of every run and every
+/// [`crate::api::CHECK_EVERY`] samples in it) and that counts its samples there.
+pub fn simulate_with(
+    reg: &Registry,
+    exp: &Experiment,
+    opts: &StudyOptions,
+    control: &Control,
+) -> Result<Study, AppError> {
     if opts.runs == 0 {
         return Err(AppError::Usage("--runs must be ≥ 1".into()));
     }
@@ -337,7 +352,8 @@ pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result
         let mut thresholds = Vec::new();
         let mut point_values = Vec::new();
         for (p, (values, pexp)) in pts.iter().enumerate() {
-            let r = simulate_point(pexp, p, opts, &bar)?;
+            control.check()?;
+            let r = simulate_point(pexp, p, opts, &bar, control)?;
             match &layout {
                 None => layout = Some(r.layout.clone()),
                 Some(l) if *l != r.layout => {
