@@ -459,9 +459,7 @@ pub fn check_arrays(
                 )));
             }
             if t.len() < 2 {
-                return Err(bad(
-                    "`t`: need at least 2 samples to know the period".into(),
-                ));
+                return Err(bad("`t`: need at least 2 samples to know the period".into()));
             }
             // The period as `fdi estimate --time` computes it.
             let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
@@ -751,12 +749,7 @@ mod tests {
 
     fn csv_values(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
         let mut lines = text.lines();
-        let names = lines
-            .next()
-            .unwrap()
-            .split(',')
-            .map(String::from)
-            .collect();
+        let names = lines.next().unwrap().split(',').map(String::from).collect();
         let rows = lines
             .map(|l| l.split(',').map(String::from).collect())
             .collect();
@@ -864,7 +857,12 @@ mod tests {
         assert_eq!(dt, (t[9] - t[0]) / 9.0);
         assert_eq!(m, 0);
         let msg = |r: Result<(f64, u64), AppError>| r.unwrap_err().to_string();
-        let m = msg(check_arrays(&u, &y[..9], TimeSlice::Dt(0.1), NanPolicy::Error));
+        let m = msg(check_arrays(
+            &u,
+            &y[..9],
+            TimeSlice::Dt(0.1),
+            NanPolicy::Error,
+        ));
         assert!(m.contains("`u` has 10 samples and `y` has 9"), "{m}");
         let mut y2 = y.clone();
         y2[4] = f64::NAN;
@@ -879,11 +877,24 @@ mod tests {
         assert!(m.contains("dt must be a finite number > 0"), "{m}");
         let mut t2 = t.clone();
         t2[3] = t2[2];
-        let m = msg(check_arrays(&u, &y, TimeSlice::Column(&t2), NanPolicy::Error));
-        assert!(m.contains("sample 3 of `t`") && m.contains("not increasing"), "{m}");
+        let m = msg(check_arrays(
+            &u,
+            &y,
+            TimeSlice::Column(&t2),
+            NanPolicy::Error,
+        ));
+        assert!(
+            m.contains("sample 3 of `t`") && m.contains("not increasing"),
+            "{m}"
+        );
         let mut t3 = t.clone();
         t3[5] += 0.05;
-        let m = msg(check_arrays(&u, &y, TimeSlice::Column(&t3), NanPolicy::Error));
+        let m = msg(check_arrays(
+            &u,
+            &y,
+            TimeSlice::Column(&t3),
+            NanPolicy::Error,
+        ));
         assert!(m.contains("sample 5 of `t`") && m.contains("uneven"), "{m}");
     }
 
