@@ -23,6 +23,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         y.push(b.trim().parse::<f64>()?);
     }
     let reg = fdi::plugins::builtin();
+    // Warm-up (as the Python side): page faults and allocator growth are not the call's cost.
+    estimate(
+        &reg,
+        &u,
+        &y,
+        TimeSlice::Dt(1e-4),
+        None,
+        NanPolicy::Error,
+        &Control::new(),
+    )?;
     let mut times = Vec::with_capacity(repeats);
     let mut checksum = 0.0;
     for _ in 0..repeats {

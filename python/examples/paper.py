@@ -64,7 +64,7 @@ def main() -> None:
         ax.hlines(tb, t[0], fault, colors="C1", ls="--", label="true before")
         ax.hlines(ta, fault, t[-1], colors="C2", ls="--", label="true after")
         lo, hi = sorted([tb, ta])
-        pad = 0.6 * (hi - lo) + 1e-12
+        pad = max(0.6 * (hi - lo), 0.05 * max(abs(lo), abs(hi)))
         ax.set_ylim(lo - pad, hi + pad)
         ax.set_xlabel("t, s")
         ax.set_ylabel(f"{name}, {model['units'][i]}")

@@ -125,7 +125,14 @@ fn wait<T: Send>(
 ) -> PyResult<T> {
     let (result, interrupt) = py.detach(|| {
         std::thread::scope(|s| {
-            let handle = s.spawn(work);
+            // The worker says when it is done, so a short call returns at once (not at the next
+            // poll); a panic drops the sender, which also ends the wait.
+            let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+            let handle = s.spawn(move || {
+                let r = work();
+                let _ = done_tx.send(());
+                r
+            });
             let mut interrupt: Option<PyErr> = None;
             let mut last = Instant::now();
             let mut report = |force: bool| {
@@ -153,8 +160,7 @@ fn wait<T: Send>(
                     }
                 })
             };
-            while !handle.is_finished() {
-                std::thread::sleep(POLL);
+            while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = done_rx.recv_timeout(POLL) {
                 report(false);
             }
             let r = handle.join();
