@@ -18,15 +18,19 @@ def test_keyboard_interrupt_stops_a_long_study(tmp_path):
     sc = fdi.Scenario.from_toml(SHORT)
     sc["tests.calibrate"] = False
     out = tmp_path / "study"
-    # 2 × 100 000 runs of 3000 samples: hours; it must stop within a second of the signal.
+    # A process started in the background by a non-interactive shell ignores SIGINT, and Python
+    # then installs no handler: install Python's own, as an interactive session has it.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    # 2 × 3000 runs of 3000 samples: tens of seconds; it must stop within 2 s of the signal.
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     started = time.monotonic()
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            fdi.montecarlo(sc, 100_000, threads=2, out=out)
+            fdi.montecarlo(sc, 3000, threads=2, out=out)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     elapsed = time.monotonic() - started
     assert elapsed < 0.5 + 2.0, f"stopped {elapsed - 0.5:.2f} s after the signal"
     assert not out.exists()
@@ -50,4 +54,4 @@ def test_an_exception_in_the_progress_callback_stops_the_call():
         raise RuntimeError("stop here")
 
     with pytest.raises(RuntimeError, match="stop here"):
-        fdi.montecarlo(sc, 50_000, threads=2, progress=boom)
+        fdi.montecarlo(sc, 3000, threads=2, progress=boom)
