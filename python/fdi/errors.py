@@ -13,7 +13,7 @@ what is known of where it happened as attributes (``None`` when not known):
     recorded data: ``file`` (``"arrays"`` for numpy input), ``line`` (CSV), ``sample`` (0-based
     index into the arrays), ``column`` (``"u"``, ``"y"``, ``"t"`` or the CSV column).
 ``RunError(FdiError, RuntimeError)``
-    a failure while running (exit code 1), with ``run`` / ``run_kind`` for a Monte Carlo run.
+    a failure while running (exit code 1), with ``run`` / ``run_kind`` / ``seed`` for a Monte Carlo run.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class FdiError(Exception):
     sample: Optional[int]
     run: Optional[int]
     run_kind: Optional[str]
+    seed: Optional[int]
 
     def __init__(
         self,
@@ -47,6 +48,7 @@ class FdiError(Exception):
         sample: Optional[int] = None,
         run: Optional[int] = None,
         run_kind: Optional[str] = None,
+        seed: Optional[int] = None,
     ) -> None:
         super().__init__(message)
         self.exit_code = exit_code
@@ -57,6 +59,7 @@ class FdiError(Exception):
         self.sample = sample
         self.run = run
         self.run_kind = run_kind
+        self.seed = seed
 
 
 class InvalidInput(FdiError, ValueError):

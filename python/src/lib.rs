@@ -58,9 +58,16 @@ fn make_error(py: Python<'_>, e: &AppError) -> PyResult<PyErr> {
     let errors = py.import("fdi.errors")?;
     let kw = PyDict::new(py);
     let inner = match e {
-        AppError::InRun { source, run, kind } => {
+        AppError::InRun {
+            source,
+            run,
+            kind,
+            seed,
+            ..
+        } => {
             kw.set_item("run", *run)?;
             kw.set_item("run_kind", *kind)?;
+            kw.set_item("seed", *seed)?;
             source.as_ref()
         }
         e => e,
