@@ -52,6 +52,24 @@ pub struct Staged {
     tmp: PathBuf,
     force: bool,
     committed: bool,
+    /// Parent folders this set created (deepest first): removed again, when empty, if the set is
+    /// not committed.
+    created: Vec<PathBuf>,
+}
+
+/// The ancestors of `dir` (itself included) that do not exist yet, deepest first.
+fn missing_ancestors(dir: &Path) -> Vec<PathBuf> {
+    dir.ancestors()
+        .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+        .map(Path::to_path_buf)
+        .collect()
+}
+
+fn remove_created(created: &[PathBuf]) {
+    for d in created {
+        // Only empty folders: another process may have put something there meanwhile.
+        let _ = fs::remove_dir(d);
+    }
 }
 
 /// Staging folders alive in this process (removed by [`interrupted`]). Held during a commit, so an
@@ -252,7 +270,11 @@ impl Staged {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        fs::create_dir_all(parent).map_err(|e| writable_error(parent, e))?;
+        let created = missing_ancestors(parent);
+        fs::create_dir_all(parent).map_err(|e| {
+            remove_created(&created);
+            writable_error(parent, e)
+        })?;
         let name = target
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -263,7 +285,10 @@ impl Staged {
         if tmp.exists() {
             fs::remove_dir_all(&tmp).map_err(|e| AppError::io(&tmp, e))?;
         }
-        fs::create_dir_all(&tmp).map_err(|e| writable_error(parent, e))?;
+        if let Err(e) = fs::create_dir_all(&tmp) {
+            remove_created(&created);
+            return Err(writable_error(parent, e));
+        }
         l.push(tmp.clone());
         drop(l);
         Ok(Staged {
@@ -271,6 +296,7 @@ impl Staged {
             tmp,
             force,
             committed: false,
+            created,
         })
     }
 
@@ -351,6 +377,7 @@ impl Drop for Staged {
             let mut l = live();
             remove_tree(&self.tmp);
             l.retain(|d| d != &self.tmp);
+            remove_created(&self.created);
         }
     }
 }
@@ -377,6 +404,23 @@ mod tests {
             s.write("a.txt", b"x").unwrap();
         }
         assert!(!target.exists());
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn uncommitted_removes_the_parents_it_created() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("a/b/out");
+        {
+            let s = Staged::new(&target, false).unwrap();
+            s.write("a.txt", b"x").unwrap();
+            assert!(dir.path().join("a/b").is_dir());
+        }
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+        // A name the file system refuses: exit code 2, and the parent made for it is gone.
+        let target = dir.path().join("p").join("n".repeat(400));
+        let e = Staged::new(&target, false).unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{e}");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 

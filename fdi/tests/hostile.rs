@@ -5,7 +5,8 @@
 //! * two proptest fuzzers: one walks every key of every registered plug-in's table (taken from
 //!   `fdi plugins --json` and `fdi scenario --print-default`, not from a list written here) and the
 //!   command-line flags with hostile values; one mutates a valid CSV for `fdi estimate`. Failing
-//!   seeds are kept in `hostile.proptest-regressions` beside this file (committed);
+//!   seeds are kept in `hostile.proptest-regressions` beside this file (committed). The fuzzers start
+//!   from a fixed seed (deterministic in CI); `FDI_FUZZ_SEED=n FDI_FUZZ_CASES=m` explores others;
 //! * the signal test: SIGINT and SIGTERM during `run`, `estimate` and `montecarlo`.
 //!
 //! Every child has a time bound ([`LIMIT`]); the fuzzers' case counts keep the whole file well
@@ -16,6 +17,18 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use proptest::prelude::*;
+
+/// A fuzzer's configuration: `cases` cases from a fixed seed, so that CI is deterministic; set
+/// `FDI_FUZZ_SEED` (a number) for other cases and `FDI_FUZZ_CASES` for more of them.
+fn fuzz_config(cases: u32) -> ProptestConfig {
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<u64>().ok());
+    ProptestConfig {
+        cases: env("FDI_FUZZ_CASES").map_or(cases, |c| c as u32),
+        max_shrink_iters: 20,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(env("FDI_FUZZ_SEED").unwrap_or(12)),
+        ..ProptestConfig::default()
+    }
+}
 
 /// Longest a single hostile case may take.
 const LIMIT: Duration = Duration::from_secs(60);
@@ -824,11 +837,7 @@ fn fuzz_every_plugin_key_with_hostile_values() {
     let all = targets(d.path());
     assert!(all.len() > 50, "only {} keys found", all.len());
     let n = all.len();
-    let cfg = ProptestConfig {
-        cases: 96,
-        max_shrink_iters: 20,
-        ..ProptestConfig::default()
-    };
+    let cfg = fuzz_config(96);
     proptest!(cfg, |(i in 0..n, v in hostile_value())| {
         let t = &all[i];
         let mut doc = t.base.clone();
@@ -909,11 +918,7 @@ fn fuzz_command_line_flags() {
     let cfg = d.path().join("c.toml");
     std::fs::write(&cfg, EST).unwrap();
     let out = d.path().join("out");
-    let conf = ProptestConfig {
-        cases: 40,
-        max_shrink_iters: 10,
-        ..ProptestConfig::default()
-    };
+    let conf = fuzz_config(40);
     proptest!(conf, |((args, flag) in flag_case())| {
         let _ = std::fs::remove_dir_all(&out);
         let args: Vec<String> = args
@@ -1051,11 +1056,7 @@ fn fuzz_mutated_csv_records() {
     let valid = record(300);
     let out = d.path().join("out");
     let data = d.path().join("x.csv");
-    let conf = ProptestConfig {
-        cases: 48,
-        max_shrink_iters: 20,
-        ..ProptestConfig::default()
-    };
+    let conf = fuzz_config(48);
     proptest!(conf, |(ms in proptest::collection::vec(mutation(), 1..4), time in any::<bool>())| {
         let _ = std::fs::remove_dir_all(&out);
         std::fs::write(&data, apply(&valid, &ms)).unwrap();
