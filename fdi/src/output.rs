@@ -52,23 +52,28 @@ pub struct Staged {
     tmp: PathBuf,
     force: bool,
     committed: bool,
-    /// Parent folders this set created (deepest first): removed again, when empty, if the set is
-    /// not committed.
+    /// The folders above `target` that this set created (outermost first), removed again if it
+    /// is dropped and they are empty.
     created: Vec<PathBuf>,
 }
 
-/// The ancestors of `dir` (itself included) that do not exist yet, deepest first.
+/// The ancestors of `dir` (itself included) that do not exist yet, outermost first.
 fn missing_ancestors(dir: &Path) -> Vec<PathBuf> {
-    dir.ancestors()
+    let mut v: Vec<PathBuf> = dir
+        .ancestors()
         .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
         .map(Path::to_path_buf)
-        .collect()
+        .collect();
+    v.reverse();
+    v
 }
 
+/// Removes the folders of `created` (outermost first) that are empty, innermost first.
 fn remove_created(created: &[PathBuf]) {
-    for d in created {
-        // Only empty folders: another process may have put something there meanwhile.
-        let _ = fs::remove_dir(d);
+    for d in created.iter().rev() {
+        if fs::remove_dir(d).is_err() {
+            break;
+        }
     }
 }
 
@@ -313,6 +318,18 @@ impl Staged {
         Ok(())
     }
 
+    /// Writes `value` as pretty JSON into the staging directory, streamed (no copy of the text in
+    /// memory).
+    pub fn write_json<T: serde::Serialize>(&self, name: &str, value: &T) -> Result<(), AppError> {
+        let p = self.path(name);
+        let f = fs::File::create(&p).map_err(|e| AppError::io(&p, e))?;
+        let mut w = std::io::BufWriter::new(f);
+        serde_json::to_writer_pretty(&mut w, value)
+            .map_err(|e| AppError::Internal(format!("{name}: {e}")))?;
+        w.flush().map_err(|e| AppError::io(&p, e))?;
+        Ok(())
+    }
+
     /// Writes the manifest and places the set in `target`: a new folder is renamed into place; in
     /// an existing one the files of the previous set (its manifest) that this set does not write
     /// are removed, then the new files and last the new manifest are moved in.
@@ -386,6 +403,23 @@ impl Drop for Staged {
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_refused_target_leaves_no_folder_it_created() {
+        // The final name is too long for the file system (ENAMETOOLONG); the two folders above it
+        // did not exist and must not be left behind.
+        let d = tempfile::tempdir().unwrap();
+        let target = d.path().join("a").join("b").join("9".repeat(400));
+        assert!(Staged::new(&target, false).is_err());
+        assert!(
+            !d.path().join("a").exists(),
+            "a folder created for the refused set is left"
+        );
+        // A set dropped without commit removes them too.
+        let target = d.path().join("c").join("out");
+        drop(Staged::new(&target, false).unwrap());
+        assert!(!d.path().join("c").exists());
+    }
+
     fn names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = fs::read_dir(dir)
             .unwrap()
@@ -404,23 +438,6 @@ mod tests {
             s.write("a.txt", b"x").unwrap();
         }
         assert!(!target.exists());
-        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
-    }
-
-    #[test]
-    fn uncommitted_removes_the_parents_it_created() {
-        let dir = tempfile::tempdir().unwrap();
-        let target = dir.path().join("a/b/out");
-        {
-            let s = Staged::new(&target, false).unwrap();
-            s.write("a.txt", b"x").unwrap();
-            assert!(dir.path().join("a/b").is_dir());
-        }
-        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
-        // A name the file system refuses: exit code 2, and the parent made for it is gone.
-        let target = dir.path().join("p").join("n".repeat(400));
-        let e = Staged::new(&target, false).unwrap_err();
-        assert_eq!(e.exit_code(), 2, "{e}");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 

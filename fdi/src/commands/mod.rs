@@ -27,6 +27,7 @@ use clap::{Parser, Subcommand};
 
 use crate::error::AppError;
 use crate::experiment::{Experiment, Overrides};
+use crate::plot::{FigureFormat, FigureOptions};
 use crate::plugins::{BuiltinEstimators, BuiltinStructures, builtin};
 use crate::progress::Progress;
 use crate::recorded::NanPolicy;
@@ -137,6 +138,11 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
 
     /// Runs one parsed command.
     pub fn execute(&self, command: Command) -> Result<(), AppError> {
+        let figures = command.figure_options();
+        crate::plot::with_options(figures, || self.execute_command(command))
+    }
+
+    fn execute_command(&self, command: Command) -> Result<(), AppError> {
         let reg = &self.registry;
         match command {
             Command::Discretize {
@@ -158,6 +164,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 duration,
                 quiet,
                 force,
+                ..
             } => {
                 crate::output::preflight(&out, force, &[])?;
                 let sc = Scenario::default_scenario();
@@ -189,6 +196,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 quiet,
                 force,
+                ..
             } => {
                 crate::output::preflight(&out, force, &[&scenario])?;
                 let sc = Scenario::load(&scenario)?;
@@ -206,6 +214,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 nan,
                 quiet,
                 force,
+                ..
             } => study::estimate(
                 reg,
                 &study::EstimateArgs {
@@ -230,6 +239,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 quiet,
                 force,
+                ..
             } => study::montecarlo(
                 reg, &scenario, runs, seed, threads, &shard, &out, quiet, force,
             ),
@@ -238,8 +248,11 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 allow_mixed_versions,
                 force,
+                ..
             } => study::merge(&dirs, &out, allow_mixed_versions, force),
-            Command::Wordlength { out, quiet, force } => {
+            Command::Wordlength {
+                out, quiet, force, ..
+            } => {
                 crate::output::preflight(&out, force, &[])?;
                 let cfg = crate::wordlength::WordlengthConfig::default();
                 let r = crate::wordlength::wordlength_with(&cfg, &out, quiet, force)?;
@@ -338,6 +351,9 @@ pub enum Command {
         /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Run any scenario file like `reproduce`.
     #[command(
@@ -356,6 +372,9 @@ pub enum Command {
         /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Run the structure, estimator and residual tests on your own recorded CSV data.
     #[command(
@@ -401,6 +420,9 @@ pub enum Command {
         /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Monte Carlo study: N fault and N fault-free runs (optionally swept), detection statistics.
     #[command(
@@ -434,6 +456,12 @@ pub enum Command {
         /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
+        /// Also draw the power curve at the nominal thresholds (a second panel).
+        #[arg(long)]
+        nominal_panel: bool,
     },
     /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs.
     #[command(after_help = "Example:\n  fdi wordlength --out out/wordlength\n\n\
@@ -450,6 +478,9 @@ pub enum Command {
         /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
     },
     /// Merge shard directories of one study into what an unsharded run writes.
     #[command(after_help = "Example:\n  fdi merge out/mc-0 out/mc-1 --out out/mc")]
@@ -468,5 +499,39 @@ pub enum Command {
         /// keeping its other files; and go on beyond the memory and disk budget (docs/errors.md).
         #[arg(long)]
         force: bool,
+        /// Figures as PNG (default) or SVG (vector, for papers).
+        #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+        format: FigureFormat,
+        /// Also draw the power curve at the nominal thresholds (a second panel).
+        #[arg(long)]
+        nominal_panel: bool,
     },
+}
+
+impl Command {
+    /// How the command writes its figures (`--format`, `--nominal-panel`); defaults for commands
+    /// without figures.
+    pub fn figure_options(&self) -> FigureOptions {
+        let (format, nominal_panel) = match self {
+            Command::Reproduce { format, .. }
+            | Command::Run { format, .. }
+            | Command::Estimate { format, .. }
+            | Command::Wordlength { format, .. } => (*format, false),
+            Command::Montecarlo {
+                format,
+                nominal_panel,
+                ..
+            }
+            | Command::Merge {
+                format,
+                nominal_panel,
+                ..
+            } => (*format, *nominal_panel),
+            _ => (FigureFormat::Png, false),
+        };
+        FigureOptions {
+            format,
+            nominal_panel,
+        }
+    }
 }

@@ -16,6 +16,7 @@
 //! (fault), so the ROC (detection rate vs per-run false-alarm probability as the threshold on the
 //! score moves) comes from the rows alone.
 
+pub mod columns;
 pub mod figures;
 pub mod rows;
 pub mod summary;
@@ -28,6 +29,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use crate::api::Control;
 use crate::calibration::{bank_with_calibration, calibrate};
 use crate::error::AppError;
 use crate::experiment::Experiment;
@@ -39,6 +41,7 @@ use crate::report::{PluginsUsed, Region};
 use crate::run::{plugins_used, scenario_json};
 use crate::sim::{RunKind, SimSource};
 
+pub use columns::Columns;
 pub use rows::{Layout, RunRow, TestRow};
 pub use summary::{StudySummary, ThresholdStats, threshold_stats};
 
@@ -204,6 +207,7 @@ fn simulate_point(
     point: usize,
     opts: &StudyOptions,
     bar: &indicatif::ProgressBar,
+    control: &Control,
 ) -> Result<PointResult, AppError> {
     let n = exp.tests.len();
     let cal = calibrate(exp, &Progress::new(true))?;
@@ -230,6 +234,7 @@ fn simulate_point(
         .par_iter()
         .map(|&(i, kind)| -> Result<RunRow, AppError> {
             let go = || -> Result<RunRow, AppError> {
+                control.check()?;
                 let mut det = exp.factory.make(&bank)?;
                 let mut src = SimSource::new(exp, i, kind)?;
                 let fault = (kind == RunKind::Fault)
@@ -242,10 +247,11 @@ fn simulate_point(
                     _ => (monitor, steps),
                 };
                 let mut scores = ScoreTracker::new(from, to, n);
+                let mut ctl = control.observer();
                 det.run(
                     &mut src,
                     steps,
-                    &mut [&mut tracker, &mut means, &mut scores],
+                    &mut [&mut tracker, &mut means, &mut scores, &mut ctl],
                 )?;
                 let delay = |o: &fdi_tests::metrics::RunOutcome| match o.detection_delay {
                     Some(d) => d as f64 * dt,
@@ -320,6 +326,17 @@ fn simulate_point(
 
 /// Runs the study (this shard) and returns it, without writing.
 pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result<Study, AppError> {
+    simulate_with(reg, exp, opts, &Control::new())
+}
+
+/// [`simulate`] that `control` can cancel (checked at the start of every run and every
+/// [`crate::api::CHECK_EVERY`] samples in it) and that counts its samples there.
+pub fn simulate_with(
+    reg: &Registry,
+    exp: &Experiment,
+    opts: &StudyOptions,
+    control: &Control,
+) -> Result<Study, AppError> {
     if opts.runs == 0 {
         return Err(AppError::Usage("--runs must be ≥ 1".into()));
     }
@@ -337,7 +354,8 @@ pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result
         let mut thresholds = Vec::new();
         let mut point_values = Vec::new();
         for (p, (values, pexp)) in pts.iter().enumerate() {
-            let r = simulate_point(pexp, p, opts, &bar)?;
+            control.check()?;
+            let r = simulate_point(pexp, p, opts, &bar, control)?;
             match &layout {
                 None => layout = Some(r.layout.clone()),
                 Some(l) if *l != r.layout => {
@@ -381,12 +399,12 @@ pub fn simulate(reg: &Registry, exp: &Experiment, opts: &StudyOptions) -> Result
     }
 }
 
-fn sweep_table(study: &Study, s: &StudySummary) -> String {
+fn sweep_table(layout: &Layout, s: &StudySummary) -> String {
     let mut out = String::from("point");
-    for k in &study.layout.keys {
+    for k in &layout.keys {
         write!(out, ",{k}").ok();
     }
-    for t in &study.layout.tests {
+    for t in &layout.tests {
         for th in ["nominal", "calibrated"] {
             write!(
                 out,
@@ -402,7 +420,7 @@ fn sweep_table(study: &Study, s: &StudySummary) -> String {
         for v in &pt.values {
             write!(out, ",{v}").ok();
         }
-        for t in &study.layout.tests {
+        for t in &layout.tests {
             let ts = &pt.tests[t];
             for x in [Some(&ts.nominal), ts.calibrated.as_ref()] {
                 match x {
@@ -424,16 +442,12 @@ fn sweep_table(study: &Study, s: &StudySummary) -> String {
     out
 }
 
-fn json<T: Serialize>(v: &T, what: &str) -> Result<Vec<u8>, AppError> {
-    serde_json::to_vec_pretty(v).map_err(|e| AppError::Internal(format!("{what}: {e}")))
-}
-
 /// Writes a study into `out` atomically: runs.csv, summary.json, shard.json (for `merge`),
 /// sweep.csv (with a sweep) and the figures, as one output set ([`crate::output::Staged`]: files
 /// of an earlier set in `out` are removed; `force` writes into a non-empty `out` that holds no fdi
 /// outputs). Returns the summary.
 pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, AppError> {
-    let s = summary::summary(study)?;
+    let cols = Columns::of(&study.layout, study.meta.point_values.len(), &study.rows)?;
     let staged = Staged::new(out, force)?;
     let runs = staged.path("runs.csv");
     let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
@@ -446,7 +460,6 @@ pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, App
     .map_err(|e| AppError::Internal(format!("runs.csv: {e}")))?;
     w.into_inner()
         .map_err(|e| AppError::io(&runs, e.into_error()))?;
-    staged.write("summary.json", &json(&s, "summary.json")?)?;
     let shard = ShardFile {
         format: SHARD_FORMAT.into(),
         schema_version: summary::STUDY_SCHEMA_VERSION,
@@ -454,52 +467,99 @@ pub fn write(study: &Study, out: &Path, force: bool) -> Result<StudySummary, App
         layout: study.layout.clone(),
         meta: study.meta.clone(),
     };
-    staged.write("shard.json", &json(&shard, "shard.json")?)?;
-    if !study.layout.keys.is_empty() {
-        staged.write("sweep.csv", sweep_table(study, &s).as_bytes())?;
-    }
-    figures::figures(&staged.path(""), study, &s)?;
+    let s = write_rest(&staged, &shard, &cols)?;
     staged.commit()?;
     Ok(s)
 }
 
+/// Everything of a study's output set but runs.csv, from its columns.
+fn write_rest(
+    staged: &Staged,
+    shard: &ShardFile,
+    cols: &Columns,
+) -> Result<StudySummary, AppError> {
+    let s = summary::summary_of(&shard.meta, &shard.layout, cols)?;
+    staged.write_json("summary.json", &s)?;
+    staged.write_json("shard.json", shard)?;
+    if !shard.layout.keys.is_empty() {
+        staged.write("sweep.csv", sweep_table(&shard.layout, &s).as_bytes())?;
+    }
+    figures::figures(&staged.path(""), &shard.layout, cols, &s)?;
+    Ok(s)
+}
+
+/// `fdi merge`: combines the shards in `dirs` ([`merge_rows`]) and writes the merged study into
+/// `out` as one output set — exactly the files an unsharded run writes — streaming: the rows go
+/// from the shards' runs.csv into the merged runs.csv and into the summary's columns
+/// ([`Columns`]), so memory holds the columns (about 50 bytes per run and test), not the rows.
+/// Returns the summary and the number of rows.
+pub fn merge_into(
+    dirs: &[PathBuf],
+    allow_mixed_versions: bool,
+    out: &Path,
+    force: bool,
+) -> Result<(StudySummary, u64), AppError> {
+    // Check the shards before anything is staged.
+    for d in dirs {
+        read_shard_file(d)?;
+    }
+    let staged = Staged::new(out, force)?;
+    let runs = staged.path("runs.csv");
+    type Writer<'a> = rows::RowWriter<'a, std::io::BufWriter<std::fs::File>>;
+    let mut state: Option<(ShardFile, Columns)> = None;
+    let mut writer: Option<Writer<'_>> = None;
+    let point_values: std::cell::OnceCell<Vec<Vec<f64>>> = std::cell::OnceCell::new();
+    let csv_err = |e: csv::Error| AppError::Internal(format!("{}: {e}", runs.display()));
+    let (merged, n) = merge_rows(dirs, allow_mixed_versions, |m, row| {
+        if state.is_none() {
+            let pv = point_values.get_or_init(|| m.meta.point_values.clone());
+            let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
+            writer = Some(
+                rows::RowWriter::new(std::io::BufWriter::new(file), &m.layout, pv)
+                    .map_err(csv_err)?,
+            );
+            state = Some((
+                m.clone(),
+                Columns::new(&m.layout, m.meta.point_values.len()),
+            ));
+        }
+        if let (Some(w), Some((_, cols))) = (writer.as_mut(), state.as_mut()) {
+            w.write(&row).map_err(csv_err)?;
+            cols.push(&row)?;
+        }
+        Ok(())
+    })?;
+    let cols = match state {
+        Some((_, cols)) => cols,
+        None => Columns::new(&merged.layout, merged.meta.point_values.len()),
+    };
+    let w = match writer {
+        Some(w) => w,
+        None => {
+            let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
+            rows::RowWriter::new(
+                std::io::BufWriter::new(file),
+                &merged.layout,
+                &merged.meta.point_values,
+            )
+            .map_err(csv_err)?
+        }
+    };
+    w.finish()
+        .map_err(csv_err)?
+        .into_inner()
+        .map_err(|e| AppError::io(&runs, e.into_error()))?;
+    let s = write_rest(&staged, &merged, &cols)?;
+    staged.commit()?;
+    Ok((s, n))
+}
+
 /// Reads a study directory written by [`write`].
 pub fn read(dir: &Path) -> Result<Study, AppError> {
-    let sj = dir.join("shard.json");
-    let input = |p: &Path, m: String| AppError::Input {
-        file: p.display().to_string(),
-        message: m,
-    };
-    let text = std::fs::read_to_string(&sj).map_err(|e| input(&sj, format!("cannot read: {e}")))?;
-    let shard: ShardFile = serde_json::from_str(&text).map_err(|e| {
-        input(
-            &sj,
-            format!("not an fdi montecarlo shard of this version ({e})"),
-        )
-    })?;
-    if shard.format != SHARD_FORMAT || shard.schema_version != summary::STUDY_SCHEMA_VERSION {
-        return Err(input(
-            &sj,
-            format!(
-                "format `{}` version {} is not `{SHARD_FORMAT}` version {}",
-                shard.format,
-                shard.schema_version,
-                summary::STUDY_SCHEMA_VERSION
-            ),
-        ));
-    }
-    let hash = scenario_sha256(&shard.meta.scenario);
-    if hash != shard.meta.scenario_sha256 {
-        return Err(input(
-            &sj,
-            format!(
-                "`scenario_sha256` is {} but the scenario in the file hashes to {hash} (was shard.json edited?)",
-                shard.meta.scenario_sha256
-            ),
-        ));
-    }
+    let shard = read_shard_file(dir)?;
     let runs = dir.join("runs.csv");
-    let file = std::fs::File::open(&runs).map_err(|e| input(&runs, format!("cannot read: {e}")))?;
+    let file =
+        std::fs::File::open(&runs).map_err(|e| input_error(&runs, format!("cannot read: {e}")))?;
     let rows = rows::read_csv(
         std::io::BufReader::new(file),
         &shard.layout,
@@ -511,6 +571,48 @@ pub fn read(dir: &Path) -> Result<Study, AppError> {
         meta: shard.meta,
         shard: (shard.shard[0], shard.shard[1]),
     })
+}
+
+fn input_error(p: &Path, message: String) -> AppError {
+    AppError::Input {
+        file: p.display().to_string(),
+        message,
+    }
+}
+
+/// Reads and checks `dir/shard.json` (format, version, scenario hash); not the rows.
+fn read_shard_file(dir: &Path) -> Result<ShardFile, AppError> {
+    let sj = dir.join("shard.json");
+    let text =
+        std::fs::read_to_string(&sj).map_err(|e| input_error(&sj, format!("cannot read: {e}")))?;
+    let shard: ShardFile = serde_json::from_str(&text).map_err(|e| {
+        input_error(
+            &sj,
+            format!("not an fdi montecarlo shard of this version ({e})"),
+        )
+    })?;
+    if shard.format != SHARD_FORMAT || shard.schema_version != summary::STUDY_SCHEMA_VERSION {
+        return Err(input_error(
+            &sj,
+            format!(
+                "format `{}` version {} is not `{SHARD_FORMAT}` version {}",
+                shard.format,
+                shard.schema_version,
+                summary::STUDY_SCHEMA_VERSION
+            ),
+        ));
+    }
+    let hash = scenario_sha256(&shard.meta.scenario);
+    if hash != shard.meta.scenario_sha256 {
+        return Err(input_error(
+            &sj,
+            format!(
+                "`scenario_sha256` is {} but the scenario in the file hashes to {hash} (was shard.json edited?)",
+                shard.meta.scenario_sha256
+            ),
+        ));
+    }
+    Ok(shard)
 }
 
 /// The run indices shard `index` of `count` owns in a study of `runs` runs per kind and point,
@@ -575,7 +677,7 @@ fn scenario_diff(a: &serde_json::Value, b: &serde_json::Value, limit: usize) -> 
 /// What differs between the study of a shard (`a`) and that of the reference shard (`b`), each as
 /// `what: a's vs b's`. Empty when they are one study (the fdi version is compared only when
 /// `versions`; the calibrated thresholds only when nothing they follow from differs).
-fn differences(a: &Study, b: &Study, versions: bool) -> Vec<String> {
+fn differences(a: &ShardFile, b: &ShardFile, versions: bool) -> Vec<String> {
     let (x, y) = (&a.meta, &b.meta);
     let mut out = Vec::new();
     if x.scenario_sha256 != y.scenario_sha256 || x.scenario != y.scenario {
@@ -643,7 +745,31 @@ fn differences(a: &Study, b: &Study, versions: bool) -> Vec<String> {
 /// version; mixed versions only with `allow_mixed_versions`), all made with the same shard count
 /// N, each index once and none missing (a shard that owns no runs may be left out). The merged
 /// study is shard `[0, 1]`; with mixed versions its `fdi_version` lists them (`0.1.0, 0.2.0`).
+/// This holds the merged rows in memory; [`merge_rows`] streams them.
 pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppError> {
+    let mut rows = Vec::new();
+    let (shard, _) = merge_rows(dirs, allow_mixed_versions, |_, r| {
+        rows.push(r);
+        Ok(())
+    })?;
+    Ok(Study {
+        layout: shard.layout,
+        rows,
+        meta: shard.meta,
+        shard: (0, 1),
+    })
+}
+
+/// Checks the shards' `shard.json` files (one study, one shard count, each index once, none
+/// missing), then streams the rows of their `runs.csv` files in study order — a k-way merge of
+/// the per-shard files, which are sorted by (point, run, kind) — into `sink`, checking that every
+/// row belongs to its shard, that each file is sorted and that no run appears twice. Memory holds
+/// one row per shard. Returns the merged study's `shard.json` (shard `[0, 1]`) and the row count.
+pub fn merge_rows(
+    dirs: &[PathBuf],
+    allow_mixed_versions: bool,
+    mut sink: impl FnMut(&ShardFile, RunRow) -> Result<(), AppError>,
+) -> Result<(ShardFile, u64), AppError> {
     let all = || {
         dirs.iter()
             .map(|d| d.display().to_string())
@@ -657,9 +783,9 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     if dirs.is_empty() {
         return Err(AppError::Usage("merge needs at least one directory".into()));
     }
-    let shards: Vec<(&Path, Study)> = dirs
+    let shards: Vec<(&Path, ShardFile)> = dirs
         .iter()
-        .map(|d| read(d).map(|s| (d.as_path(), s)))
+        .map(|d| read_shard_file(d).map(|s| (d.as_path(), s)))
         .collect::<Result<_, _>>()?;
     let (first, reference) = &shards[0];
     // One study.
@@ -690,9 +816,9 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     // One shard count: the most common one (the first shard's on a tie).
     let mut counts: Vec<(u64, usize)> = Vec::new();
     for (_, s) in &shards {
-        match counts.iter_mut().find(|(n, _)| *n == s.shard.1) {
+        match counts.iter_mut().find(|(n, _)| *n == s.shard[1]) {
             Some((_, k)) => *k += 1,
-            None => counts.push((s.shard.1, 1)),
+            None => counts.push((s.shard[1], 1)),
         }
     }
     let n = counts
@@ -700,12 +826,12 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
         .fold(counts[0], |best, &c| if c.1 > best.1 { c } else { best })
         .0;
     for (d, s) in &shards {
-        if s.shard.1 != n {
+        if s.shard[1] != n {
             return Err(bad(
                 d,
                 format!(
                     "made with --shard {}/{}, the others with /{n}",
-                    s.shard.0, s.shard.1
+                    s.shard[0], s.shard[1]
                 ),
             ));
         }
@@ -715,7 +841,7 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
     let points = reference.meta.point_values.len();
     let mut seen: BTreeMap<u64, &Path> = BTreeMap::new();
     for (d, s) in &shards {
-        let i = s.shard.0;
+        let i = s.shard[0];
         if let Some(other) = seen.insert(i, d) {
             return Err(bad(
                 d,
@@ -723,26 +849,6 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
                     "duplicate shard: this is shard {i} of {n} ({}), and so is {}",
                     run_list(i, n, runs),
                     other.display()
-                ),
-            ));
-        }
-        if let Some(r) = s.rows.iter().find(|r| r.run % n != i || r.run >= runs) {
-            return Err(bad(
-                d,
-                format!(
-                    "runs.csv holds run {}, which is not in shard {i} of {n}",
-                    r.run
-                ),
-            ));
-        }
-        let owned = (i..runs).step_by(n as usize).count();
-        if s.rows.len() != 2 * points * owned {
-            return Err(bad(
-                d,
-                format!(
-                    "runs.csv holds {} rows, shard {i} of {n} has {} (2 kinds × {points} points × {owned} runs)",
-                    s.rows.len(),
-                    2 * points * owned
                 ),
             ));
         }
@@ -763,38 +869,117 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
         .collect();
     versions.sort_unstable();
     versions.dedup();
-    let version = versions.join(", ");
-    let mut shards = shards.into_iter();
-    let Some((_, mut study)) = shards.next() else {
-        return Err(AppError::Usage("merge needs at least one directory".into()));
-    };
-    for (_, s) in shards {
-        study.rows.extend(s.rows);
+    let mut merged = reference.clone();
+    merged.meta.fdi_version = versions.join(", ");
+    merged.shard = [0, 1];
+    // Stream the rows: a k-way merge by (point, run, kind).
+    let files: Vec<PathBuf> = shards.iter().map(|(d, _)| d.join("runs.csv")).collect();
+    let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+    let mut readers = Vec::with_capacity(shards.len());
+    for (k, (_, s)) in shards.iter().enumerate() {
+        let f = std::fs::File::open(&files[k])
+            .map_err(|e| input_error(&files[k], format!("cannot read: {e}")))?;
+        readers.push(rows::RowReader::new(
+            std::io::BufReader::new(f),
+            &s.layout,
+            &names[k],
+        )?);
     }
-    study.meta.fdi_version = version;
-    study.rows.sort_by_key(|r| r.key());
-    for w in study.rows.windows(2) {
-        if w[0].key() == w[1].key() {
+    type Key = (usize, u64, RunKind);
+    let mut heads: Vec<Option<(u64, RunRow)>> = Vec::with_capacity(readers.len());
+    let mut heap: std::collections::BinaryHeap<std::cmp::Reverse<(Key, usize)>> =
+        std::collections::BinaryHeap::new();
+    let mut counts = vec![0u64; readers.len()];
+    let mut last: Vec<Option<Key>> = vec![None; readers.len()];
+    // Reads shard k's next row, checks it belongs there and is in order, and queues it.
+    let mut advance = |k: usize,
+                       readers: &mut Vec<
+        rows::RowReader<'_, std::io::BufReader<std::fs::File>>,
+    >,
+                       heads: &mut Vec<Option<(u64, RunRow)>>,
+                       heap: &mut std::collections::BinaryHeap<std::cmp::Reverse<(Key, usize)>>|
+     -> Result<(), AppError> {
+        let next = readers[k].next_row()?;
+        if let Some((line, r)) = &next {
+            let i = shards[k].1.shard[0];
+            let at = |m: String| AppError::Input {
+                file: names[k].clone(),
+                message: format!("line {line}: {m}"),
+            };
+            if r.run % n != i || r.run >= runs {
+                return Err(at(format!(
+                    "run {} is not in shard {i} of {n} (runs 0..{runs})",
+                    r.run
+                )));
+            }
+            if r.point >= points {
+                return Err(at(format!(
+                    "point {} is not a point of this study (it has {points})",
+                    r.point
+                )));
+            }
+            if last[k].is_some_and(|l| l >= r.key()) {
+                return Err(at(format!(
+                    "run {} ({}) of point {} is out of order or repeated (rows are written sorted by point, run, kind)",
+                    r.run,
+                    r.kind.name(),
+                    r.point
+                )));
+            }
+            last[k] = Some(r.key());
+            counts[k] += 1;
+            heap.push(std::cmp::Reverse((r.key(), k)));
+        }
+        heads[k] = next;
+        Ok(())
+    };
+    for k in 0..readers.len() {
+        heads.push(None);
+        advance(k, &mut readers, &mut heads, &mut heap)?;
+    }
+    let mut previous: Option<Key> = None;
+    let mut total = 0u64;
+    while let Some(std::cmp::Reverse((key, k))) = heap.pop() {
+        let Some((_, row)) = heads[k].take() else {
+            return Err(AppError::Internal("merge: a queued row is gone".into()));
+        };
+        if previous == Some(key) {
             return Err(AppError::Input {
                 file: all(),
                 message: format!(
                     "run {} ({}) of point {} appears twice",
-                    w[0].run,
-                    w[0].kind.name(),
-                    w[0].point
+                    row.run,
+                    row.kind.name(),
+                    row.point
                 ),
             });
         }
+        previous = Some(key);
+        total += 1;
+        sink(&merged, row)?;
+        advance(k, &mut readers, &mut heads, &mut heap)?;
     }
-    let expected = 2 * runs as usize * points;
-    if study.rows.len() != expected {
+    for (k, (d, s)) in shards.iter().enumerate() {
+        let i = s.shard[0];
+        let owned = (i..runs).step_by(n as usize).count() as u64;
+        let want = 2 * points as u64 * owned;
+        if counts[k] != want {
+            return Err(bad(
+                d,
+                format!(
+                    "runs.csv holds {} rows, shard {i} of {n} has {want} (2 kinds × {points} points × {owned} runs)",
+                    counts[k]
+                ),
+            ));
+        }
+    }
+    let expected = 2 * runs * points as u64;
+    if total != expected {
         return Err(AppError::Internal(format!(
-            "merged {} runs, the study has {expected}",
-            study.rows.len()
+            "merged {total} runs, the study has {expected}"
         )));
     }
-    study.shard = (0, 1);
-    Ok(study)
+    Ok((merged, total))
 }
 
 #[cfg(test)]
