@@ -478,18 +478,21 @@ pub fn check_arrays(
     Ok((dt, missing))
 }
 
-/// The experiment `fdi estimate` runs on `n` recorded samples at period `dt`: the settings of
-/// `config` (the default scenario without its fault when `None`, and without a fault when
-/// `config` has no `[fault]` table), run length and period from the data, no calibration; refuses
-/// data shorter than the filters' warm-up and the reference window (`data` names it in messages).
+/// The experiment `fdi estimate` runs on `n` recorded samples at period `dt` — the one set-up of
+/// the command and of [`estimate`]: the settings of `config` (the default scenario without its
+/// fault when `None`, and without a fault when `config` has no `[fault]` table: recorded data has
+/// no fault unless the user marks one), run length and period from the data, no calibration (no
+/// fault-free runs to calibrate on). Refuses data shorter than the filters' warm-up and the
+/// reference window. `data` names the data in messages and `dt_from` where the period came from
+/// (`--dt`, a time column): a period or length the scenario cannot take blames them, not the file.
 pub fn estimate_experiment(
     reg: &Registry,
     config: Option<&Scenario>,
     dt: f64,
     n: usize,
     data: &str,
+    dt_from: &str,
 ) -> Result<Experiment, AppError> {
-    // As commands::study::estimate: recorded data has no fault unless the user marks one.
     let mut sc = match config {
         Some(sc) => sc.clone(),
         None => Scenario::default_scenario(),
@@ -506,7 +509,33 @@ pub fn estimate_experiment(
             duration: Some(n as f64 * dt),
             dt: Some(dt),
         },
-    )?;
+    )
+    .map_err(|e| match e {
+        // The period and the length come from the caller and the data, not the file.
+        AppError::ConfigValue { key, reason, .. } if key == "run.dt" || key == "run.duration" => {
+            AppError::Usage(format!(
+                "{dt_from} = {dt:e} s with {n} rows of {data}: {}",
+                if key == "run.dt" {
+                    reason
+                } else {
+                    format!("the record is {:e} s long: {reason}", n as f64 * dt)
+                }
+            ))
+        }
+        // Windows and onsets beyond the record: the record is too short for the settings.
+        AppError::ConfigValue { key, reason, file }
+            if key == "tests.reference_end" || key.starts_with("fault") =>
+        {
+            AppError::Input {
+                file: data.into(),
+                message: format!(
+                    "{n} rows at dt = {dt:e} s ({:e} s) are fewer than `{key}` of {file} needs: {reason}",
+                    n as f64 * dt
+                ),
+            }
+        }
+        e => e,
+    })?;
     exp.calibration = None;
     let need = (exp.monitor_start + 1).max(exp.reference.n_ref().unwrap_or(0) as u64);
     let need = need.max(exp.info().warmup);
@@ -551,7 +580,7 @@ pub fn estimate_labelled(
     control: &Control,
 ) -> Result<RunValues, AppError> {
     let (dt, missing) = check_arrays(u, y, time, nan)?;
-    let exp = estimate_experiment(reg, config, dt, u.len(), ARRAYS)?;
+    let exp = estimate_experiment(reg, config, dt, u.len(), ARRAYS, "dt")?;
     let signals = Signals {
         input: Signal::new(format!("input {}", labels.0), "-"),
         output: Signal::new(format!("output {}", labels.1), "-"),
@@ -699,14 +728,44 @@ fn check_list(what: &str, v: &[f64]) -> Result<(), AppError> {
 /// Zero-order-hold discretisation of num(s)/den(s) (descending powers) at period `dt`, z and δ
 /// forms — `fdi discretize --num … --den … --dt …` as a value.
 pub fn discretize(num: &[f64], den: &[f64], dt: f64) -> Result<Discretised, AppError> {
+    discretize_named(num, den, dt, "`dt`")
+}
+
+/// [`discretize`], naming the sampling period `dt_name` in messages (`--dt` for the command).
+pub fn discretize_named(
+    num: &[f64],
+    den: &[f64],
+    dt: f64,
+    dt_name: &str,
+) -> Result<Discretised, AppError> {
     check_list("num", num)?;
     check_list("den", den)?;
     if !(dt.is_finite() && dt > 0.0) {
         return Err(AppError::Usage(format!(
-            "`dt`: the sampling period must be a finite number > 0, got {dt}"
+            "{dt_name}: the sampling period must be a finite number > 0, got {dt}"
         )));
     }
-    let d = fdi_delta::discretize_zoh(num, den, dt).map_err(|e| AppError::Usage(e.to_string()))?;
+    let d = fdi_delta::discretize_zoh(num, den, dt).map_err(|e| match e {
+        fdi_traits::FdiError::InvalidConfig { .. } => AppError::Usage(e.to_string()),
+        e => AppError::Usage(format!(
+            "{dt_name} {dt}: the ZOH of this transfer function at this sampling period is beyond the f64 range ({e}): a pole p with |p|·dt beyond about 700 makes e^(p·dt) overflow; use a smaller {dt_name} or rescale the time unit"
+        )),
+    })?;
+    // A coefficient beyond the f64 range would print as `null`: refuse it and say why.
+    for (what, c) in [
+        ("z numerator", d.z.num()),
+        ("z denominator", d.z.den()),
+        ("δ numerator", d.delta.num()),
+        ("δ denominator", d.delta.den()),
+    ] {
+        if let Some((i, v)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            let order = den.len().saturating_sub(1);
+            return Err(AppError::Usage(format!(
+                "{dt_name} {dt}: coefficient {i} of the {what} is {v}, beyond the f64 range: a ZOH of order {order} at this dt has coefficients of size up to about (1/dt)^{order} = {:e}; use a larger {dt_name}, a lower order, or rescale the time unit",
+                (1.0 / dt).powi(order as i32)
+            )));
+        }
+    }
     Ok(Discretised {
         method: "zoh",
         dt,
@@ -919,7 +978,7 @@ mod tests {
             2,
         )
         .unwrap();
-        let exp = estimate_experiment(&reg, None, 1e-3, u.len(), "rec.csv").unwrap();
+        let exp = estimate_experiment(&reg, None, 1e-3, u.len(), "rec.csv", "--dt").unwrap();
         let split = exp.fault_sample;
         let signals = Signals {
             input: Signal::new("input u", "-"),

@@ -43,82 +43,27 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
     let mut inputs: Vec<&Path> = vec![&a.data];
     inputs.extend(a.config.as_deref());
     crate::output::preflight(&a.out, a.force, &inputs)?;
-    // Recorded data has no fault unless the user marks one (a `[fault]` table in --config); the
-    // simulation default (the paper's fault) does not apply to it.
-    let mut sc = match &a.config {
-        Some(p) => Scenario::load(p)?,
-        None => Scenario::default_scenario(),
-    };
-    if a.config.is_none() || sc.get("fault").is_none() {
-        sc.set("fault", toml::Value::Table(toml::Table::new()))
-            .map_err(AppError::Internal)?;
-    }
+    let sc = a.config.as_deref().map(Scenario::load).transpose()?;
     let time = match (&a.time, a.dt) {
         (Some(c), _) => TimeBase::Column(c.clone()),
         (None, Some(dt)) => TimeBase::Dt(dt),
         (None, None) => return Err(AppError::Usage("give --dt or --time".into())),
     };
     let loaded = recorded::load(&a.data, &a.input, &a.output, &time, a.nan, 2)?;
-    let dt = loaded.data.dt;
-    let n = loaded.data.u.len();
-    let from_data = if a.time.is_some() {
-        format!(
-            "the period of time column `{}`",
-            a.time.as_deref().unwrap_or("")
-        )
-    } else {
-        "--dt".to_string()
+    let dt_from = match &a.time {
+        Some(c) => format!("the period of time column `{c}`"),
+        None => "--dt".to_string(),
     };
-    let mut exp = Experiment::resolve(
+    // The one set-up of recorded runs (the Python binding's too): no fault unless marked, no
+    // calibration, the record long enough for the windows.
+    let exp = crate::api::estimate_experiment(
         reg,
-        &sc,
-        Overrides {
-            seed: None,
-            duration: Some(n as f64 * dt),
-            dt: Some(dt),
-        },
-    )
-    .map_err(|e| match e {
-        // The period and the length come from the command line and the data, not the file.
-        AppError::ConfigValue { key, reason, .. } if key == "run.dt" || key == "run.duration" => {
-            AppError::Usage(format!(
-                "{from_data} = {dt:e} s with {n} rows of {}: {}",
-                a.data.display(),
-                if key == "run.dt" {
-                    reason
-                } else {
-                    format!("the record is {:e} s long: {reason}", n as f64 * dt)
-                }
-            ))
-        }
-        // Windows and onsets beyond the record: the record is too short for the settings.
-        AppError::ConfigValue { key, reason, file }
-            if key == "tests.reference_end" || key.starts_with("fault") =>
-        {
-            AppError::Input {
-                file: a.data.display().to_string(),
-                message: format!(
-                    "{n} rows at dt = {dt:e} s ({:e} s) are fewer than `{key}` of {file} needs: {reason}",
-                    n as f64 * dt
-                ),
-            }
-        }
-        e => e,
-    })?;
-    // Recorded data has no fault-free runs to calibrate on.
-    exp.calibration = None;
-    let need = (exp.monitor_start + 1).max(exp.reference.n_ref().unwrap_or(0) as u64);
-    let warm = exp.info().warmup;
-    let need = need.max(warm);
-    if (n as u64) < need {
-        return Err(AppError::Input {
-            file: a.data.display().to_string(),
-            message: format!(
-                "{n} samples at dt = {dt} s is fewer than the {need} needed (filter warm-up and the reference window ending at tests.reference_end = {} s)",
-                exp.file.tests.reference_end
-            ),
-        });
-    }
+        sc.as_ref(),
+        loaded.data.dt,
+        loaded.data.u.len(),
+        &a.data.display().to_string(),
+        &dt_from,
+    )?;
     let split = exp.fault_sample;
     let missing = loaded.missing;
     let signals = Signals {

@@ -2,8 +2,6 @@
 
 use std::io::Write;
 
-use serde::Serialize;
-
 use crate::error::AppError;
 use crate::registry::Registry;
 use crate::run::RunOutcome;
@@ -51,31 +49,6 @@ fn parse_list(what: &str, items: &[String]) -> Result<Vec<f64>, AppError> {
         .collect()
 }
 
-/// A discretised transfer function, as `fdi discretize` prints it.
-#[derive(Serialize)]
-struct Discretised {
-    method: &'static str,
-    dt: f64,
-    z: Coefficients,
-    delta: Coefficients,
-    /// True when a z coefficient is below the rounding error of the z form (the δ form is accurate
-    /// there); `z_unreliable` says which.
-    z_tiny_coefficients_unreliable: bool,
-    z_unreliable: Flags,
-}
-
-#[derive(Serialize)]
-struct Flags {
-    num: Vec<bool>,
-    den: Vec<bool>,
-}
-
-#[derive(Serialize)]
-struct Coefficients {
-    num: Vec<f64>,
-    den: Vec<f64>,
-}
-
 /// `fdi discretize`: prints `{"z": {"num", "den"}, "delta": {"num", "den"}}`.
 pub fn discretize(
     num: &[String],
@@ -89,50 +62,9 @@ pub fn discretize(
         .trim()
         .parse()
         .map_err(|_| AppError::Usage(format!("--dt: `{dt}` is not a number")))?;
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(AppError::Usage(format!(
-            "--dt: the sampling period must be a finite number > 0, got {dt}"
-        )));
-    }
     let Method::Zoh = method;
-    let d = fdi_delta::discretize_zoh(&num, &den, dt).map_err(|e| match e {
-        fdi_traits::FdiError::InvalidConfig { .. } => AppError::Usage(e.to_string()),
-        e => AppError::Usage(format!(
-            "--dt {dt}: the ZOH of this transfer function at this sampling period is beyond the f64 range ({e}): a pole p with |p|·dt beyond about 700 makes e^(p·dt) overflow; use a smaller --dt or rescale the time unit"
-        )),
-    })?;
-    // A coefficient beyond the f64 range would print as `null`: refuse it and say why.
-    for (what, c) in [
-        ("z numerator", d.z.num()),
-        ("z denominator", d.z.den()),
-        ("δ numerator", d.delta.num()),
-        ("δ denominator", d.delta.den()),
-    ] {
-        if let Some((i, v)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            let order = den.len().saturating_sub(1);
-            return Err(AppError::Usage(format!(
-                "--dt {dt}: coefficient {i} of the {what} is {v}, beyond the f64 range: a ZOH of order {order} at this dt has coefficients of size up to about (1/dt)^{order} = {:e}; use a larger --dt, a lower order, or rescale the time unit",
-                (1.0 / dt).powi(order as i32)
-            )));
-        }
-    }
-    let out = Discretised {
-        method: "zoh",
-        dt,
-        z: Coefficients {
-            num: d.z.num().to_vec(),
-            den: d.z.den().to_vec(),
-        },
-        delta: Coefficients {
-            num: d.delta.num().to_vec(),
-            den: d.delta.den().to_vec(),
-        },
-        z_tiny_coefficients_unreliable: d.z_tiny_coefficients_unreliable(),
-        z_unreliable: Flags {
-            num: d.z_num_unreliable(),
-            den: d.z_den_unreliable(),
-        },
-    };
+    // The one implementation (the Python binding's `fdi.discretize` too).
+    let out = crate::api::discretize_named(&num, &den, dt, "--dt")?;
     let text = serde_json::to_string_pretty(&out)
         .map_err(|e| AppError::Internal(format!("discretize: {e}")))?;
     print(&format!("{text}\n"))
