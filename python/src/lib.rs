@@ -579,7 +579,10 @@ fn montecarlo(
             )),
         ));
     }
-    let exp = resolve(py, &reg, scenario, seed, None)?;
+    // The study defaults of `fdi montecarlo` (per-run calibration target unless named).
+    let mut sc = scenario.sc.clone();
+    mc::study_defaults(&mut sc);
+    let exp = resolve(py, &reg, &ScenarioDoc { sc }, seed, None)?;
     let opts = StudyOptions {
         runs,
         threads,

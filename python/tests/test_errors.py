@@ -83,7 +83,8 @@ def test_time_base():
 
 def test_too_short_for_the_reference_window():
     u, y = data(500)
-    with pytest.raises(fdi.DataError, match="500 samples at dt = 0.0001 s is fewer than the"):
+    # The record, not the scenario, is blamed: its 500 samples end before the reference window.
+    with pytest.raises(fdi.DataError, match=r"500 rows at dt = 1e-4 s .*fewer than `tests.reference_end`"):
         fdi.estimate(u, y, dt=1e-4)
 
 

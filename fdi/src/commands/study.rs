@@ -133,17 +133,7 @@ pub fn montecarlo(
     }
     crate::output::preflight(out, force, &[scenario])?;
     let mut sc = Scenario::load(scenario)?;
-    // A study's calibrated thresholds answer "at a false-alarm rate per run I can live with":
-    // per-run target unless the scenario names one (the choice is recorded in the summary's
-    // scenario document).
-    // (A `tests` that is not a table cannot take the key; resolving reports it with its line.)
-    if sc.get("tests.calibration_target").is_none() {
-        sc.set(
-            "tests.calibration_target",
-            toml::Value::String("per_run".into()),
-        )
-        .ok();
-    }
+    montecarlo::study_defaults(&mut sc);
     let exp = Experiment::resolve(
         reg,
         &sc,

@@ -58,6 +58,21 @@ pub struct StudyOptions {
     pub progress: Progress,
 }
 
+/// The defaults a study applies to its scenario before resolving it — the command's and the
+/// Python binding's (`fdi.montecarlo`) one rule: a study's calibrated thresholds answer "at a
+/// false-alarm rate per run I can live with", so the calibration target is per run unless the
+/// scenario names one (the choice is then in the summary's scenario document). A `tests` that is
+/// not a table cannot take the key; resolving reports it with its line.
+pub fn study_defaults(sc: &mut crate::scenario::Scenario) {
+    if sc.get("tests.calibration_target").is_none() {
+        sc.set(
+            "tests.calibration_target",
+            toml::Value::String("per_run".into()),
+        )
+        .ok();
+    }
+}
+
 /// Parses `I/N` (0 ≤ I < N).
 pub fn parse_shard(s: &str) -> Result<(u64, u64), AppError> {
     let bad = || {
