@@ -177,14 +177,7 @@ impl Source for RecordedSlice<'_> {
         self.dt
     }
     fn next(&mut self, k: u64) -> Result<Sample, AppError> {
-        let i = k as usize;
-        match (self.u.get(i), self.y.get(i)) {
-            (Some(&u), Some(&y)) => Ok(Sample { w: f64::NAN, u, y }),
-            _ => Err(AppError::Usage(format!(
-                "recorded data has {} samples; sample {k} was requested",
-                self.u.len()
-            ))),
-        }
+        crate::detector::recorded_sample(self.u, self.y, k)
     }
 }
 

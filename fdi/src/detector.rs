@@ -266,13 +266,19 @@ impl Source for Recorded {
         self.dt
     }
     fn next(&mut self, k: u64) -> Result<Sample, AppError> {
-        let i = k as usize;
-        match (self.u.get(i), self.y.get(i)) {
-            (Some(&u), Some(&y)) => Ok(Sample { w: f64::NAN, u, y }),
-            _ => Err(AppError::Usage(format!(
-                "recorded data has {} samples; sample {k} was requested",
-                self.u.len()
-            ))),
-        }
+        recorded_sample(&self.u, &self.y, k)
+    }
+}
+
+/// Sample `k` of recorded columns (no excitation known): the one reader of owned
+/// ([`Recorded`]) and borrowed (`fdi::api`) records.
+pub fn recorded_sample(u: &[f64], y: &[f64], k: u64) -> Result<Sample, AppError> {
+    let i = k as usize;
+    match (u.get(i), y.get(i)) {
+        (Some(&u), Some(&y)) => Ok(Sample { w: f64::NAN, u, y }),
+        _ => Err(AppError::Usage(format!(
+            "recorded data has {} samples; sample {k} was requested",
+            u.len()
+        ))),
     }
 }
