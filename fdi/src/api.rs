@@ -868,6 +868,22 @@ mod tests {
     }
 
     #[test]
+    fn calibration_runs_can_be_cancelled() {
+        let reg = crate::plugins::builtin();
+        let exp = Experiment::resolve(&reg, &short(), Overrides::default()).unwrap();
+        assert!(exp.calibration.is_some(), "the short scenario calibrates");
+        let c = Control::new();
+        c.cancel();
+        let e = crate::calibration::calibrate_with(&exp, &Progress::new(true), &c).unwrap_err();
+        assert!(is_cancelled(&e), "{e}");
+        // Not cancelled: thresholds, and the calibration samples are not counted as the caller's.
+        let c = Control::new();
+        let t = crate::calibration::calibrate_with(&exp, &Progress::new(true), &c).unwrap();
+        assert!(t.is_some());
+        assert_eq!(c.samples(), 0);
+    }
+
+    #[test]
     fn a_cancel_during_a_run_stops_it_at_the_next_check() {
         #[derive(Debug)]
         struct CancelAt<'a>(&'a Control, u64);

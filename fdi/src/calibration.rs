@@ -37,6 +37,16 @@ pub fn nominal_bank(exp: &Experiment) -> Vec<BankEntry> {
 /// does not depend on the thread count: calibrators merge exactly). `None` when the experiment asks
 /// for no calibration.
 pub fn calibrate(exp: &Experiment, progress: &Progress) -> Result<Option<Vec<Bounds>>, AppError> {
+    calibrate_with(exp, progress, &crate::api::Control::new())
+}
+
+/// [`calibrate`] that `control` can cancel: checked at the start of every calibration run (its
+/// samples are not counted: a caller's progress counts the study's or the run's own samples).
+pub fn calibrate_with(
+    exp: &Experiment,
+    progress: &Progress,
+    control: &crate::api::Control,
+) -> Result<Option<Vec<Bounds>>, AppError> {
     let Some(plan) = exp.calibration else {
         return Ok(None);
     };
@@ -63,6 +73,7 @@ pub fn calibrate(exp: &Experiment, progress: &Progress) -> Result<Option<Vec<Bou
         .map(|i| -> Result<Vec<Calibrator>, AppError> {
             let mut col = CalibrationCollector::new(exp.monitor_start, fresh()?);
             let go = |col: &mut CalibrationCollector| -> Result<(), AppError> {
+                control.check()?;
                 let mut det = exp.factory.make(&bank)?;
                 let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
                 det.run(&mut src, exp.steps, &mut [col])

@@ -8,7 +8,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use crate::api::{Control, RecordedSlice};
-use crate::calibration::{bank_with_calibration, calibrate};
+use crate::calibration::{bank_with_calibration, calibrate_with};
 use crate::detector::{Observer, Recorded, Sample, Source, StepView};
 use crate::error::AppError;
 use crate::experiment::Experiment;
@@ -129,7 +129,7 @@ pub fn run_observed<S: Observer>(
     control.check()?;
     let simulated = matches!(input, Input::Simulated);
     let cal = if simulated {
-        calibrate(exp, &progress)?
+        calibrate_with(exp, &progress, control)?
     } else {
         None
     };

@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::api::Control;
-use crate::calibration::{bank_with_calibration, calibrate};
+use crate::calibration::{bank_with_calibration, calibrate_with};
 use crate::error::AppError;
 use crate::experiment::Experiment;
 use crate::observe::{DetectionTracker, ScoreTracker, WindowMeans};
@@ -225,7 +225,7 @@ fn simulate_point(
     control: &Control,
 ) -> Result<PointResult, AppError> {
     let n = exp.tests.len();
-    let cal = calibrate(exp, &Progress::new(true))?;
+    let cal = calibrate_with(exp, &Progress::new(true), control)?;
     let (bank, twins) = bank_with_calibration(exp, cal.as_deref());
     let names: Vec<String> = exp.factory.make(&bank)?.test_names()[..n].to_vec();
     let info = exp.info().clone();
