@@ -514,53 +514,33 @@ pub fn merge_into(
     out: &Path,
     force: bool,
 ) -> Result<(StudySummary, u64), AppError> {
-    // Check the shards before anything is staged.
+    // Check the shards before anything is staged. The merged study has the columns and sweep
+    // points of every shard (merge_rows refuses any that differ), so the first one's open the
+    // outputs.
+    let mut first = None;
     for d in dirs {
-        read_shard_file(d)?;
+        let f = read_shard_file(d)?;
+        first.get_or_insert(f);
     }
+    let first =
+        first.ok_or_else(|| AppError::Usage("merge needs at least one directory".into()))?;
     let staged = Staged::new(out, force)?;
     let runs = staged.path("runs.csv");
-    type Writer<'a> = rows::RowWriter<'a, std::io::BufWriter<std::fs::File>>;
-    let mut state: Option<(ShardFile, Columns)> = None;
-    let mut writer: Option<Writer<'_>> = None;
-    let point_values: std::cell::OnceCell<Vec<Vec<f64>>> = std::cell::OnceCell::new();
     let csv_err = |e: csv::Error| AppError::Internal(format!("{}: {e}", runs.display()));
-    let (merged, n) = merge_rows(dirs, allow_mixed_versions, |m, row| {
-        if state.is_none() {
-            let pv = point_values.get_or_init(|| m.meta.point_values.clone());
-            let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
-            writer = Some(
-                rows::RowWriter::new(std::io::BufWriter::new(file), &m.layout, pv)
-                    .map_err(csv_err)?,
-            );
-            state = Some((
-                m.clone(),
-                Columns::new(&m.layout, m.meta.point_values.len()),
-            ));
-        }
-        if let (Some(w), Some((_, cols))) = (writer.as_mut(), state.as_mut()) {
-            w.write(&row).map_err(csv_err)?;
-            cols.push(&row)?;
-        }
-        Ok(())
+    let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
+    let mut writer = rows::RowWriter::new(
+        std::io::BufWriter::new(file),
+        &first.layout,
+        &first.meta.point_values,
+    )
+    .map_err(csv_err)?;
+    let mut cols = Columns::new(&first.layout, first.meta.point_values.len());
+    let (merged, n) = merge_rows(dirs, allow_mixed_versions, |row| {
+        writer.write(&row).map_err(csv_err)?;
+        cols.push(&row)
     })?;
-    let cols = match state {
-        Some((_, cols)) => cols,
-        None => Columns::new(&merged.layout, merged.meta.point_values.len()),
-    };
-    let w = match writer {
-        Some(w) => w,
-        None => {
-            let file = std::fs::File::create(&runs).map_err(|e| AppError::io(&runs, e))?;
-            rows::RowWriter::new(
-                std::io::BufWriter::new(file),
-                &merged.layout,
-                &merged.meta.point_values,
-            )
-            .map_err(csv_err)?
-        }
-    };
-    w.finish()
+    writer
+        .finish()
         .map_err(csv_err)?
         .into_inner()
         .map_err(|e| AppError::io(&runs, e.into_error()))?;
@@ -763,7 +743,7 @@ fn differences(a: &ShardFile, b: &ShardFile, versions: bool) -> Vec<String> {
 /// This holds the merged rows in memory; [`merge_rows`] streams them.
 pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppError> {
     let mut rows = Vec::new();
-    let (shard, _) = merge_rows(dirs, allow_mixed_versions, |_, r| {
+    let (shard, _) = merge_rows(dirs, allow_mixed_versions, |r| {
         rows.push(r);
         Ok(())
     })?;
@@ -783,7 +763,7 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
 pub fn merge_rows(
     dirs: &[PathBuf],
     allow_mixed_versions: bool,
-    mut sink: impl FnMut(&ShardFile, RunRow) -> Result<(), AppError>,
+    mut sink: impl FnMut(RunRow) -> Result<(), AppError>,
 ) -> Result<(ShardFile, u64), AppError> {
     let all = || {
         dirs.iter()
@@ -971,7 +951,7 @@ pub fn merge_rows(
         }
         previous = Some(key);
         total += 1;
-        sink(&merged, row)?;
+        sink(row)?;
         advance(k, &mut readers, &mut heads, &mut heap)?;
     }
     for (k, (d, s)) in shards.iter().enumerate() {
