@@ -134,6 +134,8 @@ pub mod bank;
 pub mod calibrate;
 pub mod common;
 pub mod cusum;
+#[cfg(feature = "std")]
+pub mod diagnostics;
 pub mod glr;
 #[cfg(feature = "std")]
 pub mod isolate;
