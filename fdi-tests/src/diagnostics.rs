@@ -218,10 +218,7 @@ fn check_series(x: &[f64], min: usize) -> Result<(), FdiError> {
     if x.len() < min {
         return Err(FdiError::invalid(
             "residuals",
-            format!(
-                "diagnostics need at least {min} samples, got {}",
-                x.len()
-            ),
+            format!("diagnostics need at least {min} samples, got {}", x.len()),
         ));
     }
     if let Some(step) = x.iter().position(|v| !v.is_finite()) {
@@ -244,7 +241,7 @@ pub fn acf(x: &[f64], max_lag: usize) -> Result<Vec<f64>, FdiError> {
     let m = mean(x);
     let d: Vec<f64> = x.iter().map(|v| v - m).collect();
     let c0: f64 = d.iter().map(|v| v * v).sum();
-    if !(c0 > 0.0) {
+    if c0.is_nan() || c0 <= 0.0 {
         return Err(FdiError::invalid(
             "residuals",
             "the series is constant: its autocorrelation is undefined",
@@ -335,7 +332,7 @@ pub fn jarque_bera(x: &[f64]) -> Result<JarqueBera, FdiError> {
         m4 += d2 * d2;
     }
     let (m2, m3, m4) = (m2 / n, m3 / n, m4 / n);
-    if !(m2 > 0.0) {
+    if m2.is_nan() || m2 <= 0.0 {
         return Err(FdiError::invalid(
             "residuals",
             "the series is constant: skewness and kurtosis are undefined",
@@ -406,7 +403,7 @@ pub fn cusum_of_squares(x: &[f64]) -> Result<CusumOfSquares, FdiError> {
         })
         .sum::<f64>()
         / n as f64;
-    if !(w4 > 0.0) {
+    if w4.is_nan() || w4 <= 0.0 {
         return Err(FdiError::invalid(
             "residuals",
             "the squared deviations are constant: the CUSUM of squares is undefined",
@@ -436,7 +433,11 @@ fn segment_variances(x: &[f64], segments: usize) -> Vec<f64> {
     }
     (0..segments)
         .map(|i| {
-            let s = &x[i * len..if i + 1 == segments { x.len() } else { (i + 1) * len }];
+            let s = &x[i * len..if i + 1 == segments {
+                x.len()
+            } else {
+                (i + 1) * len
+            }];
             let m = mean(s);
             s.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (s.len() - 1) as f64
         })

@@ -151,6 +151,8 @@ mod ring;
 pub mod scoring;
 #[cfg(feature = "std")]
 mod special;
+#[cfg(feature = "std")]
+pub mod whiten;
 pub mod window;
 
 pub use bank::{TestSpec, build_bank};
@@ -161,6 +163,8 @@ pub use glr::{Glr, GlrConfig};
 pub use page_hinkley::{PageHinkley, PageHinkleyConfig};
 pub use param_change::{ParamReference, ParameterChange, ParameterChangeConfig};
 pub use persist::{PersistenceConfig, Persistent};
+#[cfg(feature = "std")]
+pub use whiten::{ScaleConfig, Scaled, WhitenConfig, Whitened};
 pub use window::{
     ChiSquare, ChiSquareConfig, Fisher, FisherConfig, FisherForm, Student, StudentConfig,
 };

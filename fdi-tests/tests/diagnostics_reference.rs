@@ -3,8 +3,8 @@
 #![cfg(feature = "std")]
 
 use fdi_tests::diagnostics::{
-    DiagnosticsConfig, acf, bartlett_band, cusum_of_squares, diagnose, jarque_bera,
-    kolmogorov_sf, ljung_box, ljung_box_lags,
+    DiagnosticsConfig, acf, bartlett_band, cusum_of_squares, diagnose, jarque_bera, kolmogorov_sf,
+    ljung_box, ljung_box_lags,
 };
 use serde_json::Value;
 
@@ -51,17 +51,60 @@ fn matches_statsmodels_and_scipy() {
             close(&format!("{name} bartlett[{k}]"), *a, b, 1e-12);
         }
         let lb = ljung_box(&r, n, h, p).unwrap();
-        close(&format!("{name} Q"), lb.statistic, f(&c["ljung_box_q"]), 1e-12);
-        close(&format!("{name} Q p"), lb.p_value, f(&c["ljung_box_p"]), 1e-12);
+        close(
+            &format!("{name} Q"),
+            lb.statistic,
+            f(&c["ljung_box_q"]),
+            1e-12,
+        );
+        close(
+            &format!("{name} Q p"),
+            lb.p_value,
+            f(&c["ljung_box_p"]),
+            1e-12,
+        );
         let jb = jarque_bera(&x).unwrap();
-        close(&format!("{name} JB"), jb.statistic, f(&c["jarque_bera"]), 1e-12);
-        close(&format!("{name} JB p"), jb.p_value, f(&c["jarque_bera_p"]), 1e-12);
-        close(&format!("{name} skew"), jb.skewness, f(&c["skewness"]), 1e-12);
-        close(&format!("{name} kurt"), jb.kurtosis, f(&c["kurtosis"]), 1e-12);
+        close(
+            &format!("{name} JB"),
+            jb.statistic,
+            f(&c["jarque_bera"]),
+            1e-12,
+        );
+        close(
+            &format!("{name} JB p"),
+            jb.p_value,
+            f(&c["jarque_bera_p"]),
+            1e-12,
+        );
+        close(
+            &format!("{name} skew"),
+            jb.skewness,
+            f(&c["skewness"]),
+            1e-12,
+        );
+        close(
+            &format!("{name} kurt"),
+            jb.kurtosis,
+            f(&c["kurtosis"]),
+            1e-12,
+        );
         let cs = cusum_of_squares(&x).unwrap();
-        close(&format!("{name} CUSUM²"), cs.statistic, f(&c["cusum_of_squares"]), 1e-12);
-        assert_eq!(cs.argmax as u64, c["cusum_of_squares_argmax"].as_u64().unwrap());
-        close(&format!("{name} CUSUM² p"), cs.p_value, f(&c["cusum_of_squares_p"]), 1e-12);
+        close(
+            &format!("{name} CUSUM²"),
+            cs.statistic,
+            f(&c["cusum_of_squares"]),
+            1e-12,
+        );
+        assert_eq!(
+            cs.argmax as u64,
+            c["cusum_of_squares_argmax"].as_u64().unwrap()
+        );
+        close(
+            &format!("{name} CUSUM² p"),
+            cs.p_value,
+            f(&c["cusum_of_squares_p"]),
+            1e-12,
+        );
         // The one-call report carries the same numbers.
         let dg = diagnose(
             &x,
@@ -108,7 +151,11 @@ fn verdicts_on_the_reference_series() {
     let ar = get("ar1_0.8_400");
     assert!(!ar.white && ar.failed.len() == 1, "{}", ar.verdict);
     let t3 = get("student_t3_250");
-    assert!(!t3.gaussian && t3.constant_variance && t3.white, "{}", t3.verdict);
+    assert!(
+        !t3.gaussian && t3.constant_variance && t3.white,
+        "{}",
+        t3.verdict
+    );
     let drift = get("drift_300");
     assert!(!drift.constant_variance, "{}", drift.verdict);
 }
