@@ -479,44 +479,15 @@ pub fn diagnose(x: &[f64], cfg: &DiagnosticsConfig) -> Result<ResidualDiagnostic
     let white = lb.p_value >= check_level;
     let gaussian = jb.p_value >= check_level;
     let constant_variance = cs.p_value >= check_level;
-    let mut failed = Vec::new();
-    let mut reasons: Vec<String> = Vec::new();
-    if !white {
-        failed.push(Assumption::White);
-        reasons.push(format!(
-            "not white (Ljung–Box Q = {:.4} on {} lags, {} dof, p = {:.3e}; lag-1 autocorrelation {:.3})",
-            lb.statistic,
-            lb.lags,
-            lb.dof,
-            lb.p_value,
-            r.get(1).copied().unwrap_or(f64::NAN)
-        ));
-    }
-    if !gaussian {
-        failed.push(Assumption::Gaussian);
-        reasons.push(format!(
-            "not Gaussian (Jarque–Bera {:.4}, p = {:.3e}; skewness {:.3}, kurtosis {:.3})",
-            jb.statistic, jb.p_value, jb.skewness, jb.kurtosis
-        ));
-    }
-    if !constant_variance {
-        failed.push(Assumption::ConstantVariance);
-        reasons.push(format!(
-            "of non-constant variance (CUSUM of squares {:.4}, p = {:.3e}, largest change near sample {} of {n})",
-            cs.statistic, cs.p_value, cs.argmax
-        ));
-    }
-    let verdict = if failed.is_empty() {
-        format!(
-            "the residual is consistent with white Gaussian noise of constant variance (each check at level {check_level:.4}, {n} samples): the nominal thresholds' assumptions hold"
-        )
-    } else {
-        format!(
-            "the residual is {} (each check at level {check_level:.4}, {n} samples): the nominal thresholds of the residual tests do not hold",
-            reasons.join("; ")
-        )
-    };
-    Ok(ResidualDiagnostics {
+    let failed: Vec<Assumption> = [
+        (white, Assumption::White),
+        (gaussian, Assumption::Gaussian),
+        (constant_variance, Assumption::ConstantVariance),
+    ]
+    .into_iter()
+    .filter_map(|(ok, a)| (!ok).then_some(a))
+    .collect();
+    let mut d = ResidualDiagnostics {
         samples: n,
         mean: m,
         std,
@@ -537,10 +508,57 @@ pub fn diagnose(x: &[f64], cfg: &DiagnosticsConfig) -> Result<ResidualDiagnostic
         gaussian,
         constant_variance,
         failed,
-        verdict,
-    })
+        verdict: String::new(),
+    };
+    d.verdict = d.verdict_of(&d.failed);
+    Ok(d)
 }
 
+impl ResidualDiagnostics {
+    /// Why assumption `a` fails, in words with the check's numbers ("not white (Ljung–Box …)").
+    pub fn reason(&self, a: Assumption) -> String {
+        match a {
+            Assumption::White => format!(
+                "not white (Ljung–Box Q = {:.4} on {} lags, {} dof, p = {:.3e}; lag-1 autocorrelation {:.3})",
+                self.ljung_box.statistic,
+                self.ljung_box.lags,
+                self.ljung_box.dof,
+                self.ljung_box.p_value,
+                self.acf.values.get(1).copied().unwrap_or(f64::NAN)
+            ),
+            Assumption::Gaussian => format!(
+                "not Gaussian (Jarque–Bera {:.4}, p = {:.3e}; skewness {:.3}, kurtosis {:.3})",
+                self.jarque_bera.statistic,
+                self.jarque_bera.p_value,
+                self.jarque_bera.skewness,
+                self.jarque_bera.kurtosis
+            ),
+            Assumption::ConstantVariance => format!(
+                "of non-constant variance (CUSUM of squares {:.4}, p = {:.3e}, largest change near sample {} of {})",
+                self.cusum_of_squares.statistic,
+                self.cusum_of_squares.p_value,
+                self.cusum_of_squares.argmax,
+                self.samples
+            ),
+        }
+    }
+
+    /// The plain-language verdict when `failed` are the failing assumptions.
+    pub fn verdict_of(&self, failed: &[Assumption]) -> String {
+        let (n, level) = (self.samples, self.check_level);
+        if failed.is_empty() {
+            format!(
+                "the residual is consistent with white Gaussian noise of constant variance (each check at level {level:.4}, {n} samples): the nominal thresholds' assumptions hold"
+            )
+        } else {
+            let reasons: Vec<String> = failed.iter().map(|a| self.reason(*a)).collect();
+            format!(
+                "the residual is {} (each check at level {level:.4}, {n} samples): the nominal thresholds of the residual tests do not hold",
+                reasons.join("; ")
+            )
+        }
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -421,6 +421,15 @@ impl Experiment {
             setup.build_f64(fdi_tests::Threshold::Nominal)?;
             tests.push(setup);
         }
+        // [tests.whiten] / [tests.scale]: every test's setup wrapped, so calibration and runs use
+        // the same wrapped tests (plugins::tests::Conditioning).
+        let (conditioning, scaled) =
+            crate::plugins::tests::Conditioning::resolve(t, &ctx, &tests).map_err(value)?;
+        let tests: Vec<Arc<dyn TestSetup>> = tests
+            .into_iter()
+            .zip(scaled)
+            .map(|(s, sc)| conditioning.apply(s, sc))
+            .collect();
         for k in t.tables.keys() {
             if reg.test(k).is_none() {
                 return Err(value((

@@ -405,3 +405,57 @@ impl Observer for CalibrationCollector {
         Ok(())
     }
 }
+
+/// Most residual samples a [`ResidualKeeper`] keeps of the monitored fault-free part (8 MB); a longer
+/// part is diagnosed on its first `MAX_KEPT` samples.
+pub const MAX_KEPT: u64 = 1_000_000;
+
+/// Keeps the residual ε(k) of a run's fault-free part for the residual diagnostics
+/// ([`crate::report::diagnostics`]): the reference window with the `lags` samples before it (the
+/// AR fit of the whitening and its lags) and the monitored part `[monitor_start, end)` (end = the
+/// fault sample, or the end of the run), NaN for a missing sample. Buffers sized at construction.
+#[derive(Clone, Debug)]
+pub struct ResidualKeeper {
+    /// First kept sample (reference start − lags).
+    pub from: u64,
+    /// Reference start.
+    pub reference_start: u64,
+    /// First monitored sample (= end of the reference window).
+    pub monitor_start: u64,
+    /// End of the monitored fault-free part (exclusive).
+    pub end: u64,
+    /// ε over `[from, monitor_start)`.
+    pub reference: Vec<f64>,
+    /// ε over `[monitor_start, end)` (at most [`MAX_KEPT`]).
+    pub monitored: Vec<f64>,
+}
+
+impl ResidualKeeper {
+    /// Keeps `[reference_start − lags, monitor_start)` and `[monitor_start, end)`.
+    pub fn new(reference_start: u64, monitor_start: u64, end: u64, lags: usize) -> Self {
+        let from = reference_start.saturating_sub(lags as u64);
+        let end = end
+            .min(monitor_start.saturating_add(MAX_KEPT))
+            .max(monitor_start);
+        ResidualKeeper {
+            from,
+            reference_start,
+            monitor_start,
+            end,
+            reference: Vec::with_capacity(monitor_start.saturating_sub(from) as usize),
+            monitored: Vec::with_capacity((end - monitor_start) as usize),
+        }
+    }
+}
+
+impl Observer for ResidualKeeper {
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        let e = if v.missing { f64::NAN } else { v.eps };
+        if v.k >= self.from && v.k < self.monitor_start {
+            self.reference.push(e);
+        } else if v.k >= self.monitor_start && v.k < self.end {
+            self.monitored.push(e);
+        }
+        Ok(())
+    }
+}

@@ -324,6 +324,12 @@ pub trait TestPlugin: Send + Sync + 'static {
     fn log_scale(_cfg: &Self::Config) -> bool {
         false
     }
+    /// True for a test of the residual's *variance* (a variance ratio, a variance CUSUM): the
+    /// adaptive scale `[tests.scale]` would normalise its fault away, so it is refused for it
+    /// (docs/diagnostics.md). Default `false`: a mean test.
+    fn monitors_variance(_cfg: &Self::Config) -> bool {
+        false
+    }
     /// Builds the test for scalar `T` with the given threshold (nominal, or calibrated bounds).
     fn build<T: Real>(
         cfg: &Self::Config,
@@ -346,6 +352,8 @@ pub trait TestSetup: Send + Sync + Debug {
     fn statistic_label(&self) -> String;
     /// See [`TestPlugin::log_scale`].
     fn log_scale(&self) -> bool;
+    /// See [`TestPlugin::monitors_variance`].
+    fn monitors_variance(&self) -> bool;
     /// Builds the f64 test.
     fn build_f64(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f64>>, FdiError>;
     /// Builds the f32 test.
@@ -381,6 +389,9 @@ impl<P: TestPlugin> TestSetup for TestWith<P> {
     }
     fn log_scale(&self) -> bool {
         P::log_scale(&self.cfg)
+    }
+    fn monitors_variance(&self) -> bool {
+        P::monitors_variance(&self.cfg)
     }
     fn build_f64(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f64>>, FdiError> {
         P::build::<f64>(&self.cfg, &self.ctx, th)

@@ -12,7 +12,9 @@ use crate::calibration::{bank_with_calibration, calibrate_with};
 use crate::detector::{Observer, Recorded, Sample, Source, StepView};
 use crate::error::AppError;
 use crate::experiment::Experiment;
-use crate::observe::{DetectionTracker, SeriesRecorder, TrajectoryCsv, Twin, WindowMeans};
+use crate::observe::{
+    DetectionTracker, ResidualKeeper, SeriesRecorder, TrajectoryCsv, Twin, WindowMeans,
+};
 use crate::output::Staged;
 use crate::progress::Progress;
 use crate::registry::Signals;
@@ -183,6 +185,17 @@ pub fn run_observed<S: Observer>(
     let mut excitation = ExcitationObserver::new(before, after, n_theta);
     let mut tracker = DetectionTracker::new(exp.monitor_start, split, exp.horizon, twins.clone());
     let mut series = SeriesRecorder::new(steps, dt, 6000, info.model_names.len(), n);
+    let whiten = exp.file.tests.whiten.as_ref().map(|w| w.max_order);
+    let (ref_start, ref_len) = match exp.reference {
+        fdi_tests::Reference::Window { start, len } => (start, len as u64),
+        fdi_tests::Reference::Known { .. } => (exp.monitor_start, 0),
+    };
+    let mut keeper = ResidualKeeper::new(
+        ref_start,
+        (ref_start + ref_len).max(exp.monitor_start),
+        split.unwrap_or(steps),
+        whiten.unwrap_or(0),
+    );
     let mut prog = ProgressObserver(progress.bar(steps, "run"));
     let numerics = |e: AppError| if simulated { exp.blame_numerics(e) } else { e };
     let mut ctl = control.observer();
@@ -195,6 +208,7 @@ pub fn run_observed<S: Observer>(
             &mut excitation,
             &mut tracker,
             &mut series,
+            &mut keeper,
             &mut prog,
             &mut ctl,
         ],
@@ -235,7 +249,7 @@ pub fn run_observed<S: Observer>(
         dt,
         identifiability: Some(excitation.finish(n_theta)),
     };
-    let summary = RunSummary::new(
+    let mut summary = RunSummary::new(
         &facts,
         exp.band,
         plugins_used(exp),
@@ -250,6 +264,12 @@ pub fn run_observed<S: Observer>(
         det.missing(),
         scenario_json(exp),
     );
+    summary.residual_diagnostics = Some(crate::report::diagnostics::residual_diagnostics(
+        &keeper,
+        whiten,
+        exp.file.tests.scale.is_some(),
+        dt,
+    ));
     let labels = FigureLabels {
         model_units: exp.model_units.clone(),
         tests: exp
@@ -307,6 +327,9 @@ pub fn run_experiment(
         .map_err(|e| AppError::Internal(format!("summary.json: {e}")))?;
     staged.write("summary.json", doc.as_bytes())?;
     figures(&staged.path(""), &r.series, &r.facts, &r.labels)?;
+    if let Some(d) = &r.summary.residual_diagnostics {
+        crate::report::diagnostics::figure(&staged.path(""), d)?;
+    }
     let out = staged.commit()?;
     Ok(RunOutcome {
         summary: r.summary,

@@ -355,6 +355,13 @@ pub struct TestsSection {
     /// own nominal α, so this is not derived from one).
     #[serde(default = "default_cal_rate")]
     pub calibration_rate: f64,
+    /// `[tests.whiten]`: AR prewhitening of the residual before every residual test
+    /// (docs/diagnostics.md). Absent: off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub whiten: Option<WhitenTable>,
+    /// `[tests.scale]`: EWMA scale of the residual before the mean tests. Absent: off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<ScaleTable>,
     /// Test tables by test name.
     #[serde(flatten)]
     pub tables: BTreeMap<String, toml::Table>,
@@ -396,9 +403,44 @@ impl Default for TestsSection {
             calibration_runs: default_cal_runs(),
             calibration_target: default_cal_target(),
             calibration_rate: default_cal_rate(),
+            whiten: None,
+            scale: None,
             tables: BTreeMap::new(),
         }
     }
+}
+
+/// Names in `[tests]` that are option tables, not residual tests (no test plug-in may take them).
+pub const TESTS_OPTION_TABLES: [&str; 2] = ["whiten", "scale"];
+
+/// `[tests.whiten]`: an AR model of the residual fitted on the reference window (Yule–Walker,
+/// order by BIC ≤ `max_order`), whose one-step innovation the residual tests see.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WhitenTable {
+    /// Largest AR order (0..=64; 0: only the reference mean is removed).
+    pub max_order: usize,
+}
+
+impl Default for WhitenTable {
+    fn default() -> Self {
+        WhitenTable { max_order: 10 }
+    }
+}
+
+/// `[tests.scale]`: r = (e − μ̂)/σ̂(k) with an EWMA variance of the given half-life, for the mean
+/// tests. Give exactly one of `half_life` (s) and `half_life_samples`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScaleTable {
+    /// Half-life of the EWMA variance, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub half_life: Option<f64>,
+    /// Half-life of the EWMA variance, samples.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub half_life_samples: Option<f64>,
+    /// The enabled tests to scale (empty: every enabled test that does not monitor the variance).
+    pub tests: Vec<String>,
 }
 
 /// `[report]`.

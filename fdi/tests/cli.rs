@@ -613,7 +613,13 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
     }
     assert!(sm["points"][0]["estimates"]["before"]["a1"]["mean"].is_number());
     assert!(sm["points"][0]["estimates"]["after"]["R"]["std"].is_number());
-    assert_eq!(sm["schema_version"], 3);
+    assert_eq!(sm["schema_version"], 4);
+    // The null runs' residual diagnostics: every null run diagnosed, per check.
+    let d = &sm["points"][0]["residual_diagnostics"];
+    assert_eq!(d["residual"], "raw");
+    for k in ["not_white", "not_gaussian", "non_constant_variance", "any"] {
+        assert_eq!(d[k]["runs"], 6, "{k}: {d}");
+    }
 }
 
 #[test]

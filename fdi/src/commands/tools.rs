@@ -114,6 +114,15 @@ pub fn finish_run(o: &RunOutcome, quiet: bool) -> Result<(), AppError> {
             crate::error::shorten(r)
         );
     }
+    // Also under --quiet: the nominal rates are not to be trusted (docs/diagnostics.md).
+    for w in o
+        .summary
+        .residual_diagnostics
+        .iter()
+        .flat_map(|d| &d.warnings)
+    {
+        eprintln!("warning: {w}");
+    }
     if !quiet {
         print(&o.summary.table())?;
         print(&format!("outputs in {}\n", o.out.display()))?;

@@ -86,6 +86,9 @@ pub struct PointColumns {
     pub fault_runs: u64,
     /// Null runs at this point.
     pub null_runs: u64,
+    /// Null runs: per assumption (white, Gaussian, constant variance) the (flagged, diagnosed)
+    /// counts of the residual diagnostics, then (any flagged, all three diagnosed).
+    pub diagnostics: [(u64, u64); 4],
 }
 
 impl PointColumns {
@@ -99,6 +102,7 @@ impl PointColumns {
             physical_after: cols(layout.physical.len()),
             fault_runs: 0,
             null_runs: 0,
+            diagnostics: [(0, 0); 4],
         }
     }
 }
@@ -187,6 +191,17 @@ impl Columns {
                 }
                 for (c, t) in p.tests.iter_mut().zip(&r.tests) {
                     c.push(RunKind::Null, t);
+                }
+                let flags = r.diagnostics.values();
+                for (c, f) in p.diagnostics.iter_mut().zip(flags) {
+                    if let Some(holds) = f {
+                        c.0 += !holds as u64;
+                        c.1 += 1;
+                    }
+                }
+                if flags.iter().all(|f| f.is_some()) {
+                    p.diagnostics[3].0 += flags.contains(&Some(false)) as u64;
+                    p.diagnostics[3].1 += 1;
                 }
             }
             RunKind::Calibration => {

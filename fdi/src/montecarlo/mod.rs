@@ -31,9 +31,10 @@ use sha2::{Digest, Sha256};
 
 use crate::api::Control;
 use crate::calibration::{bank_with_calibration, calibrate_with};
+use crate::detector::Observer;
 use crate::error::AppError;
 use crate::experiment::Experiment;
-use crate::observe::{DetectionTracker, ScoreTracker, WindowMeans};
+use crate::observe::{DetectionTracker, ResidualKeeper, ScoreTracker, WindowMeans};
 use crate::output::Staged;
 use crate::progress::Progress;
 use crate::registry::Registry;
@@ -42,7 +43,7 @@ use crate::run::{plugins_used, scenario_json};
 use crate::sim::{RunKind, SimSource};
 
 pub use columns::Columns;
-pub use rows::{Layout, RunRow, TestRow};
+pub use rows::{DiagnosticFlags, Layout, RunRow, TestRow};
 pub use summary::{StudySummary, ThresholdStats, threshold_stats};
 
 /// Options of a study.
@@ -245,6 +246,12 @@ fn simulate_point(
     let n_model = info.model_names.len();
     let n_phys = info.physical_names.len();
     let n_params = exp.n_params();
+    let whiten = exp.file.tests.whiten.as_ref().map(|w| w.max_order);
+    let scaled = exp.file.tests.scale.is_some();
+    let ref_start = match exp.reference {
+        fdi_tests::Reference::Window { start, .. } => start,
+        fdi_tests::Reference::Known { .. } => monitor,
+    };
     let mut rows: Vec<RunRow> = indices
         .par_iter()
         .map(|&(i, kind)| -> Result<RunRow, AppError> {
@@ -263,11 +270,25 @@ fn simulate_point(
                 };
                 let mut scores = ScoreTracker::new(from, to, n);
                 let mut ctl = control.observer();
-                det.run(
-                    &mut src,
-                    steps,
-                    &mut [&mut tracker, &mut means, &mut scores, &mut ctl],
-                )?;
+                // Null runs: the residual diagnostics of the monitored part (flags per check).
+                let mut keeper = (kind == RunKind::Null)
+                    .then(|| ResidualKeeper::new(ref_start, monitor, steps, whiten.unwrap_or(0)));
+                let mut obs: Vec<&mut dyn Observer> =
+                    vec![&mut tracker, &mut means, &mut scores, &mut ctl];
+                if let Some(k) = keeper.as_mut() {
+                    obs.push(k);
+                }
+                det.run(&mut src, steps, &mut obs)?;
+                drop(obs);
+                let diagnostics = keeper
+                    .map(|k| {
+                        let d = crate::report::diagnostics::residual_diagnostics(
+                            &k, whiten, scaled, dt,
+                        );
+                        let seen = if whiten.is_some() { d.whitened } else { d.raw };
+                        seen.as_ref().map(DiagnosticFlags::of).unwrap_or_default()
+                    })
+                    .unwrap_or_default();
                 let delay = |o: &fdi_tests::metrics::RunOutcome| match o.detection_delay {
                     Some(d) => d as f64 * dt,
                     None => f64::NAN,
@@ -306,6 +327,7 @@ fn simulate_point(
                     model_after: model(1),
                     physical_before: phys(0),
                     physical_after: phys(1),
+                    diagnostics,
                 })
             };
             go().map_err(|e| exp.blame_numerics(e).in_run(i, kind, exp.seed))

@@ -66,6 +66,41 @@ pub struct RunRow {
     pub physical_before: Vec<f64>,
     /// Physical parameters after.
     pub physical_after: Vec<f64>,
+    /// Null runs: which assumptions of the residual tests the residual diagnostics found to hold
+    /// on the monitored part (the residual the tests see: whitened when `[tests.whiten]` is on).
+    pub diagnostics: DiagnosticFlags,
+}
+
+/// Per assumption: `Some(true)` holds, `Some(false)` flagged by its check, `None` not diagnosed
+/// (fault runs, or too few samples). `runs.csv`: `1`, `0`, empty.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DiagnosticFlags {
+    /// White (Ljung–Box).
+    pub white: Option<bool>,
+    /// Gaussian (Jarque–Bera).
+    pub gaussian: Option<bool>,
+    /// Constant variance (CUSUM of squares).
+    pub constant_variance: Option<bool>,
+}
+
+impl DiagnosticFlags {
+    /// The columns of `runs.csv`.
+    pub const COLUMNS: [&'static str; 3] =
+        ["diag_white", "diag_gaussian", "diag_constant_variance"];
+
+    /// The flags of one diagnostics block.
+    pub fn of(d: &fdi_tests::diagnostics::ResidualDiagnostics) -> Self {
+        DiagnosticFlags {
+            white: Some(d.white),
+            gaussian: Some(d.gaussian),
+            constant_variance: Some(d.constant_variance),
+        }
+    }
+
+    /// In [`DiagnosticFlags::COLUMNS`] order.
+    pub fn values(&self) -> [Option<bool>; 3] {
+        [self.white, self.gaussian, self.constant_variance]
+    }
 }
 
 impl RunRow {
@@ -117,11 +152,16 @@ impl Layout {
                 h.push(format!("{p}_{w}"));
             }
         }
+        h.extend(DiagnosticFlags::COLUMNS.map(String::from));
         h
     }
 
     fn width(&self) -> usize {
-        3 + self.keys.len() + 6 * self.tests.len() + 2 * self.model.len() + 3 * self.physical.len()
+        3 + self.keys.len()
+            + 6 * self.tests.len()
+            + 2 * self.model.len()
+            + 3 * self.physical.len()
+            + DiagnosticFlags::COLUMNS.len()
     }
 }
 
@@ -182,6 +222,13 @@ impl<'a, W: Write> RowWriter<'a, W> {
         }
         for v in r.physical_ratio() {
             rec.push(float(v));
+        }
+        for f in r.diagnostics.values() {
+            rec.push(match f {
+                Some(true) => "1".into(),
+                Some(false) => "0".into(),
+                None => String::new(),
+            });
         }
         self.w.write_record(&*rec)
     }
@@ -329,6 +376,24 @@ fn parse_row(
     let model_after = take(nm)?;
     let physical_before = take(np)?;
     let physical_after = take(np)?;
+    i += np; // the ratio columns are derived
+    let flag = |j: usize| -> Result<Option<bool>, AppError> {
+        match cell(i + j) {
+            "" => Ok(None),
+            "1" => Ok(Some(true)),
+            "0" => Ok(Some(false)),
+            v => Err(bad(
+                file,
+                line,
+                format!("column `{}`: `{v}` is not 1, 0 or empty", header[i + j]),
+            )),
+        }
+    };
+    let diagnostics = DiagnosticFlags {
+        white: flag(0)?,
+        gaussian: flag(1)?,
+        constant_variance: flag(2)?,
+    };
     Ok(RunRow {
         point,
         run,
@@ -338,6 +403,7 @@ fn parse_row(
         model_after,
         physical_before,
         physical_after,
+        diagnostics,
     })
 }
 
@@ -380,6 +446,11 @@ mod tests {
             model_after: vec![1e-300],
             physical_before: vec![f64::NAN],
             physical_after: vec![6.5],
+            diagnostics: DiagnosticFlags {
+                white: Some(false),
+                gaussian: Some(true),
+                constant_variance: None,
+            },
         };
         let bytes = write_csv(
             Vec::new(),
@@ -399,5 +470,6 @@ mod tests {
         assert_eq!(b.tests[0].false_alarms_cal, None);
         assert!(b.physical_before[0].is_nan());
         assert_eq!(b.physical_after, row.physical_after);
+        assert_eq!(b.diagnostics, row.diagnostics);
     }
 }

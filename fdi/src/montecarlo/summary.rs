@@ -17,8 +17,9 @@ use crate::error::AppError;
 use crate::report::{Num, Region};
 use crate::scenario::{CalibrationTarget, ScenarioFile};
 
-/// Version of the `summary.json` layout of a study (3: AUC, delay intervals, calibration check).
-pub const STUDY_SCHEMA_VERSION: u32 = 3;
+/// Version of the `summary.json` layout of a study (3: AUC, delay intervals, calibration check;
+/// 4: residual diagnostics of the null runs).
+pub const STUDY_SCHEMA_VERSION: u32 = 4;
 
 /// The calibration check warns when the false-alarm rate a calibrated threshold achieves has a
 /// larger relative standard deviation than this.
@@ -193,6 +194,74 @@ pub struct PointSummary {
     pub estimates: Estimates,
     /// The calibrated region of each test at this point.
     pub thresholds: BTreeMap<String, Option<Region>>,
+    /// The residual diagnostics of the null runs (`None`: no null run could be diagnosed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_diagnostics: Option<DiagnosticsStudy>,
+}
+
+/// Fraction of one check's flags over the diagnosed null runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlagRate {
+    /// Null runs the check flagged.
+    pub flagged: u64,
+    /// Null runs diagnosed.
+    pub runs: u64,
+    /// flagged / runs.
+    pub fraction: f64,
+    /// Clopper–Pearson 95 % interval.
+    pub ci95: [f64; 2],
+}
+
+/// The residual diagnostics of a point's null runs (docs/diagnostics.md): on white Gaussian
+/// residuals each check flags at most level/3 of the runs and `any` at most the level (0.05).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticsStudy {
+    /// The residual diagnosed: `"raw"` or `"whitened"` (`[tests.whiten]`).
+    pub residual: String,
+    /// Ljung–Box flags.
+    pub not_white: FlagRate,
+    /// Jarque–Bera flags.
+    pub not_gaussian: FlagRate,
+    /// CUSUM-of-squares flags.
+    pub non_constant_variance: FlagRate,
+    /// Runs with any flag.
+    pub any: FlagRate,
+}
+
+fn flag_rate((flagged, runs): (u64, u64)) -> Result<Option<FlagRate>, AppError> {
+    Ok(ci(flagged, runs, 0.95)?.map(|ci95| FlagRate {
+        flagged,
+        runs,
+        fraction: flagged as f64 / runs as f64,
+        ci95,
+    }))
+}
+
+fn diagnostics_study(
+    m: &StudyMeta,
+    c: &PointColumns,
+) -> Result<Option<DiagnosticsStudy>, AppError> {
+    let d = c.diagnostics;
+    let (Some(w), Some(g), Some(v), Some(a)) = (
+        flag_rate(d[0])?,
+        flag_rate(d[1])?,
+        flag_rate(d[2])?,
+        flag_rate(d[3])?,
+    ) else {
+        return Ok(None);
+    };
+    let whitened = m
+        .scenario
+        .get("tests")
+        .and_then(|t| t.get("whiten"))
+        .is_some();
+    Ok(Some(DiagnosticsStudy {
+        residual: if whitened { "whitened" } else { "raw" }.into(),
+        not_white: w,
+        not_gaussian: g,
+        non_constant_variance: v,
+        any: a,
+    }))
 }
 
 /// `summary.json` of a study.
@@ -448,6 +517,7 @@ fn point_summary(
             physical_ratio: ratio,
         },
         thresholds: meta.thresholds.get(p).cloned().unwrap_or_default(),
+        residual_diagnostics: diagnostics_study(meta, c)?,
     })
 }
 

@@ -1,15 +1,20 @@
-//! The built-in residual tests (SPEC 5), each with its own table `[tests.<name>]`.
+//! The built-in residual tests (SPEC 5), each with its own table `[tests.<name>]`, and the
+//! whitening / adaptive scale every test's setup is wrapped in ([`Conditioning`]).
+
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use fdi_tests::whiten::MAX_AR_ORDER;
 use fdi_tests::{
     ChiSquare, ChiSquareConfig, Cusum, CusumConfig, CusumVariance, CusumVarianceConfig, Fisher,
     FisherConfig, FisherForm, Glr, GlrConfig, Mode, PageHinkley, PageHinkleyConfig, ParamReference,
-    ParameterChange, ParameterChangeConfig, Reference, Student, StudentConfig, Threshold,
+    ParameterChange, ParameterChangeConfig, Reference, ScaleConfig, Scaled, Student, StudentConfig,
+    Threshold, WhitenConfig, Whitened,
 };
 use fdi_traits::{FdiError, Real, ResidualTest};
 
-use crate::registry::{ConfigIssue, TestContext, TestPlugin};
+use crate::registry::{ConfigIssue, TestContext, TestPlugin, TestSetup};
 
 /// Which tails alarm.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -200,6 +205,9 @@ impl TestPlugin for FisherTest {
         "Fisher ratio F(k)".into()
     }
     fn log_scale(_: &FisherTable) -> bool {
+        true
+    }
+    fn monitors_variance(_: &FisherTable) -> bool {
         true
     }
     fn build<T: Real>(
@@ -394,6 +402,9 @@ impl TestPlugin for CusumVarianceTest {
         "variance CUSUM".into()
     }
     fn log_scale(_: &CusumVarianceTable) -> bool {
+        true
+    }
+    fn monitors_variance(_: &CusumVarianceTable) -> bool {
         true
     }
     fn build<T: Real>(
@@ -596,5 +607,304 @@ impl TestPlugin for ParameterChangeTest {
                 ..Default::default()
             },
         )?))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Whitening and adaptive scale of the residual, for every residual test plug-in
+// ---------------------------------------------------------------------------------------------
+
+/// `[tests.whiten]` and `[tests.scale]` resolved: what every test of the bank is wrapped in
+/// ([`fdi_tests::Whitened`], [`fdi_tests::Scaled`]). The test plug-ins do not know about it: the
+/// wrapping happens on their [`TestSetup`], so their calibration runs the same wrapped tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Conditioning {
+    /// The AR prewhitening, if on.
+    pub whiten: Option<WhitenConfig>,
+    /// The EWMA scale, if on (applied to the tests in [`Conditioning::resolve`]'s list).
+    pub scale: Option<ScaleConfig>,
+}
+
+impl Conditioning {
+    /// Validates `[tests.whiten]` / `[tests.scale]` against the enabled `tests` (their setups) and
+    /// returns the conditioning and, per test, whether it is scaled. Errors name the dotted key.
+    pub fn resolve(
+        section: &crate::scenario::TestsSection,
+        ctx: &TestContext,
+        tests: &[Arc<dyn TestSetup>],
+    ) -> Result<(Conditioning, Vec<bool>), (String, String)> {
+        if let Some(t) = tests
+            .iter()
+            .find(|t| crate::scenario::TESTS_OPTION_TABLES.contains(&t.name()))
+        {
+            return Err((
+                "tests.enabled".into(),
+                format!(
+                    "a residual test plug-in may not be called `{}`: `[tests.{}]` is the table of the option of that name",
+                    t.name(),
+                    t.name()
+                ),
+            ));
+        }
+        let mut c = Conditioning::default();
+        if let Some(w) = &section.whiten {
+            if w.max_order > MAX_AR_ORDER {
+                return Err((
+                    "tests.whiten.max_order".into(),
+                    format!("must be 0..={MAX_AR_ORDER}, got {}", w.max_order),
+                ));
+            }
+            c.whiten = Some(WhitenConfig {
+                max_order: w.max_order,
+                reference: ctx.reference,
+            });
+        }
+        let mut scaled = vec![false; tests.len()];
+        if let Some(s) = &section.scale {
+            let samples = match (s.half_life, s.half_life_samples) {
+                (Some(t), None) => {
+                    if !(t.is_finite() && t > 0.0) {
+                        return Err((
+                            "tests.scale.half_life".into(),
+                            format!("must be a finite number of seconds > 0, got {t}"),
+                        ));
+                    }
+                    t / ctx.dt
+                }
+                (None, Some(n)) => {
+                    if !(n.is_finite() && n > 0.0) {
+                        return Err((
+                            "tests.scale.half_life_samples".into(),
+                            format!("must be a finite number of samples > 0, got {n}"),
+                        ));
+                    }
+                    n
+                }
+                _ => {
+                    return Err((
+                        "tests.scale".into(),
+                        "give exactly one of `half_life` (seconds) and `half_life_samples`".into(),
+                    ));
+                }
+            };
+            c.scale = Some(ScaleConfig {
+                half_life: samples,
+                reference: ctx.reference,
+            });
+            if s.tests.is_empty() {
+                for (i, t) in tests.iter().enumerate() {
+                    scaled[i] = !t.monitors_variance();
+                }
+            } else {
+                for (j, name) in s.tests.iter().enumerate() {
+                    let Some(i) = tests.iter().position(|t| t.name() == name) else {
+                        return Err((
+                            "tests.scale.tests".into(),
+                            format!(
+                                "entry {j} `{name}` is not an enabled residual test; enabled: {:?}",
+                                tests.iter().map(|t| t.name()).collect::<Vec<_>>()
+                            ),
+                        ));
+                    };
+                    if tests[i].monitors_variance() {
+                        return Err((
+                            "tests.scale.tests".into(),
+                            format!(
+                                "entry {j} `{name}` tests the residual's variance: an adaptive scale would normalise the variance change it is there to detect; scale only mean tests"
+                            ),
+                        ));
+                    }
+                    scaled[i] = true;
+                }
+            }
+        }
+        if let (true, Reference::Window { len, .. }) =
+            (c.whiten.is_some() || c.scale.is_some(), ctx.reference)
+            && len < 10
+        {
+            return Err((
+                "tests.reference_end".into(),
+                format!(
+                    "whitening and scaling fit on the reference window, which needs ≥ 10 samples, got {len}"
+                ),
+            ));
+        }
+        Ok((c, scaled))
+    }
+
+    /// `setup` wrapped in the conditioning (`scaled`: with the scale); itself when nothing is on.
+    pub fn apply(&self, setup: Arc<dyn TestSetup>, scaled: bool) -> Arc<dyn TestSetup> {
+        let scale = self.scale.filter(|_| scaled);
+        if self.whiten.is_none() && scale.is_none() {
+            return setup;
+        }
+        Arc::new(Conditioned {
+            inner: setup,
+            whiten: self.whiten,
+            scale,
+        })
+    }
+}
+
+/// A test setup whose tests are built wrapped: `Whitened<Scaled<test>>` (each part if on). Tests
+/// that read θ̂ and P rather than the residual (`needs_covariance`, the parameter-change test) are
+/// built unwrapped.
+#[derive(Debug)]
+struct Conditioned {
+    inner: Arc<dyn TestSetup>,
+    whiten: Option<WhitenConfig>,
+    scale: Option<ScaleConfig>,
+}
+
+impl Conditioned {
+    fn wrap<T: Real>(
+        &self,
+        t: Box<dyn ResidualTest<T>>,
+    ) -> Result<Box<dyn ResidualTest<T>>, FdiError> {
+        if t.needs_covariance() {
+            return Ok(t);
+        }
+        let t: Box<dyn ResidualTest<T>> = match self.scale {
+            Some(s) => Box::new(Scaled::new(t, s)?),
+            None => t,
+        };
+        Ok(match self.whiten {
+            Some(w) => Box::new(Whitened::new(t, w)?),
+            None => t,
+        })
+    }
+}
+
+impl TestSetup for Conditioned {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn config_json(&self) -> serde_json::Value {
+        self.inner.config_json()
+    }
+    fn calibration_region(&self) -> Mode {
+        self.inner.calibration_region()
+    }
+    fn restarts_after_alarm(&self) -> bool {
+        self.inner.restarts_after_alarm()
+    }
+    fn statistic_label(&self) -> String {
+        self.inner.statistic_label()
+    }
+    fn log_scale(&self) -> bool {
+        self.inner.log_scale()
+    }
+    fn monitors_variance(&self) -> bool {
+        self.inner.monitors_variance()
+    }
+    fn build_f64(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f64>>, FdiError> {
+        self.wrap(self.inner.build_f64(th)?)
+    }
+    fn build_f32(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f32>>, FdiError> {
+        self.wrap(self.inner.build_f32(th)?)
+    }
+}
+
+#[cfg(test)]
+mod conditioning_tests {
+    use crate::error::AppError;
+    use crate::experiment::{Experiment, Overrides};
+    use crate::scenario::Scenario;
+    use fdi_traits::{Observation, ResidualTest};
+
+    const BASE: &str = "[run]\nduration = 0.3\n[tests]\nreference_start = 0.05\nreference_end = 0.15\nhorizon = 0.05\ncalibrate = false\n[fault]\nonset = 0.22\n";
+
+    fn resolve(extra: &str) -> Result<Experiment, AppError> {
+        let sc = Scenario::from_toml(&format!("{BASE}{extra}"), "t.toml")?;
+        Experiment::resolve(&crate::plugins::builtin(), &sc, Overrides::default())
+    }
+
+    fn refused(extra: &str, key: &str, words: &str) {
+        match resolve(extra) {
+            Err(AppError::ConfigValue { key: k, reason, .. }) => {
+                assert_eq!(k, key, "{reason}");
+                assert!(reason.contains(words), "{reason}");
+            }
+            Err(e) => panic!("{extra}: {e}"),
+            Ok(_) => panic!("{extra}: accepted"),
+        }
+    }
+
+    #[test]
+    fn every_validation_branch_names_its_key() {
+        refused(
+            "[tests.whiten]\nmax_order = 65\n",
+            "tests.whiten.max_order",
+            "0..=64",
+        );
+        refused("[tests.scale]\n", "tests.scale", "exactly one");
+        refused(
+            "[tests.scale]\nhalf_life = 0.1\nhalf_life_samples = 10\n",
+            "tests.scale",
+            "exactly one",
+        );
+        refused(
+            "[tests.scale]\nhalf_life = -1.0\n",
+            "tests.scale.half_life",
+            "> 0",
+        );
+        refused(
+            "[tests.scale]\nhalf_life_samples = 0.0\n",
+            "tests.scale.half_life_samples",
+            "> 0",
+        );
+        refused(
+            "[tests.scale]\nhalf_life = 0.1\ntests = [\"glr\"]\n",
+            "tests.scale.tests",
+            "not an enabled",
+        );
+        refused(
+            "[tests.scale]\nhalf_life = 0.1\ntests = [\"fisher\"]\n",
+            "tests.scale.tests",
+            "variance",
+        );
+        // an unknown key inside the option tables is a parse error naming it
+        let e = Scenario::from_toml(&format!("{BASE}[tests.whiten]\norder = 3\n"), "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("order"), "{e}");
+    }
+
+    #[test]
+    fn the_options_wrap_every_test_without_the_plugins_knowing() {
+        let plain = resolve("").unwrap();
+        let exp =
+            resolve("[tests.whiten]\nmax_order = 4\n[tests.scale]\nhalf_life = 0.02\n").unwrap();
+        let names: Vec<&str> = exp.tests.iter().map(|t| t.name()).collect();
+        assert_eq!(names, ["chi2", "fisher", "student"]);
+        // AR(1) residual: the wrapped χ² sees a whitened, scaled stream, the plain one does not.
+        let mut r = fdi_traits::testing::rng(1);
+        let mut x = 0.0;
+        let e: Vec<f64> = (0..3000)
+            .map(|_| {
+                x = 0.9 * x + fdi_traits::testing::standard_normal(&mut r);
+                x
+            })
+            .collect();
+        let count = |t: &mut dyn ResidualTest<f64>| -> u64 {
+            e.iter()
+                .enumerate()
+                .map(|(k, &v)| t.update(&Observation::of_residual(k as u64, v)).is_alarm() as u64)
+                .sum()
+        };
+        let th = fdi_tests::Threshold::Nominal;
+        let mut a = plain.tests[0].build_f64(th).unwrap();
+        let mut b = exp.tests[0].build_f64(th).unwrap();
+        let (na, nb) = (count(a.as_mut()), count(b.as_mut()));
+        assert!(nb * 3 < na, "plain {na} alarms, wrapped {nb}");
+        // Fisher monitors the variance: whitened but not scaled by default.
+        assert!(exp.tests[1].monitors_variance());
+        // f32 builds too, and the parameter-change test is left as it is.
+        exp.tests[2].build_f32(th).unwrap();
+        let text = BASE.replace("[tests]\n", "[tests]\nenabled = [\"param_change\"]\n");
+        let sc = Scenario::from_toml(&format!("{text}[tests.whiten]\n"), "t.toml").unwrap();
+        let pc =
+            Experiment::resolve(&crate::plugins::builtin(), &sc, Overrides::default()).unwrap();
+        assert!(pc.tests[0].build_f64(th).unwrap().needs_covariance());
     }
 }

@@ -5,6 +5,7 @@
 //! crate enables serde_json's `float_roundtrip`, so reading a summary back gives the same bits.
 //! Non-finite values are written as `null` and read back as NaN.
 
+pub mod diagnostics;
 pub mod figures;
 pub mod identifiability;
 
@@ -18,8 +19,9 @@ use fdi_tests::isolate::{IsolationConfig, IsolationRule, PhysicalEstimate, isola
 use fdi_tests::metrics::RunOutcome;
 use fdi_traits::{Bounds, GuardCounters};
 
-/// Version of the `summary.json` layout of a run (2: plug-in registry, typed).
-pub const RUN_SCHEMA_VERSION: u32 = 2;
+/// Version of the `summary.json` layout of a run (2: plug-in registry, typed; 3: the
+/// `residual_diagnostics` block).
+pub const RUN_SCHEMA_VERSION: u32 = 3;
 
 /// The paper's reported relative change of a1 and b0 (= 1 − 1/1.9).
 pub const PAPER_RELATIVE_CHANGE: f64 = 0.47;
@@ -227,6 +229,10 @@ pub struct RunSummary {
     /// ([`identifiability`]); without it nothing is isolated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub identifiability: Option<Identifiability>,
+    /// Whether the residual tests' assumptions hold on the fault-free monitored residual
+    /// ([`diagnostics`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_diagnostics: Option<diagnostics::DiagnosticsReport>,
     /// The scenario document that produced the run.
     pub scenario: serde_json::Value,
 }
@@ -441,6 +447,7 @@ impl RunSummary {
             estimator_counters: counters.into(),
             missing_samples: missing,
             identifiability: f.identifiability.clone(),
+            residual_diagnostics: None,
             scenario,
         }
     }

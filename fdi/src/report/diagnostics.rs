@@ -1,0 +1,339 @@
+//! The residual diagnostics of a run (`residual_diagnostics` in `summary.json`, the figure
+//! `residual_acf.png|svg`, the warnings on stderr): do the residual tests' assumptions — white,
+//! Gaussian, constant variance — hold on the run's fault-free monitored residual?
+//! The statistics are the library's ([`fdi_tests::diagnostics`]); this module only picks the
+//! samples, repeats the run's whitening when `[tests.whiten]` is on, and words the warnings.
+//!
+//! * **Samples**: ε(k) over the monitored fault-free part `[monitor_start, fault)` (the whole
+//!   monitored part when the run has no fault), as the run's [`ResidualKeeper`] kept it; missing
+//!   samples are left out (the series is joined across them).
+//! * **After whitening**: the AR model is fitted by [`fdi_tests::whiten::fit_ar`] on the reference
+//!   window's residuals, exactly as every test's [`fdi_tests::Whitened`] wrapper fits it (same
+//!   samples, same function: the same coefficients when no reference sample is missing), and the
+//!   monitored part is whitened with the reference's last samples as its first lags. Ljung–Box then
+//!   has h − p degrees of freedom.
+//! * **Warnings**: on the residual the tests see (the whitened one when whitening is on); with
+//!   `[tests.scale]` on, a non-constant variance is what the scale absorbs and is not warned about.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use fdi_tests::diagnostics::{Assumption, DiagnosticsConfig, ResidualDiagnostics, diagnose};
+use fdi_tests::whiten::{ArFit, fit_ar};
+
+use crate::error::AppError;
+use crate::observe::ResidualKeeper;
+use crate::plot::{self, Legend, Marker, Panel, Series};
+
+/// The `residual_diagnostics` block of `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticsReport {
+    /// Start of the diagnosed part, s.
+    pub from_s: f64,
+    /// End of the diagnosed part (exclusive), s.
+    pub to_s: f64,
+    /// Valid samples diagnosed.
+    pub samples: u64,
+    /// Missing samples left out.
+    pub missing: u64,
+    /// Diagnostics of ε(k) as the estimator produced it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw: Option<ResidualDiagnostics>,
+    /// Why `raw` is absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub raw_error: Option<String>,
+    /// The AR model of `[tests.whiten]`, fitted on the reference window.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub whitening: Option<ArFit>,
+    /// Diagnostics of the whitened residual (what the tests see).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub whitened: Option<ResidualDiagnostics>,
+    /// Why `whitened` is absent (or the whitening fell back to order 0), when whitening is on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub whitened_error: Option<String>,
+    /// The warnings printed on stderr.
+    pub warnings: Vec<String>,
+}
+
+fn finite(x: &[f64]) -> Vec<f64> {
+    x.iter().copied().filter(|v| v.is_finite()).collect()
+}
+
+/// The diagnostics of the residual `keeper` kept; `whiten` is `[tests.whiten] max_order` when on,
+/// `scaled` whether `[tests.scale]` is on.
+pub fn residual_diagnostics(
+    keeper: &ResidualKeeper,
+    whiten: Option<usize>,
+    scaled: bool,
+    dt: f64,
+) -> DiagnosticsReport {
+    let raw_values = finite(&keeper.monitored);
+    let missing = (keeper.monitored.len() - raw_values.len()) as u64;
+    let (from_s, to_s) = (
+        keeper.monitor_start as f64 * dt,
+        (keeper.monitor_start + keeper.monitored.len() as u64) as f64 * dt,
+    );
+    let (raw, raw_error) = match diagnose(&raw_values, &DiagnosticsConfig::default()) {
+        Ok(d) => (Some(d), None),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    let (mut whitening, mut whitened, mut whitened_error) = (None, None, None);
+    if let Some(max_order) = whiten {
+        let skip = (keeper.reference_start - keeper.from) as usize;
+        let ref_values = finite(keeper.reference.get(skip..).unwrap_or(&[]));
+        let fit = match fit_ar(&ref_values, max_order) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                whitened_error = Some(format!(
+                    "the AR fit on the reference window failed ({e}); the tests use order 0 (the reference mean removed)"
+                ));
+                None
+            }
+        };
+        let applied = fit.clone().unwrap_or_else(|| {
+            let m = ref_values.iter().sum::<f64>() / ref_values.len().max(1) as f64;
+            ArFit::identity(if m.is_finite() { m } else { 0.0 })
+        });
+        let mut series = keeper.reference.clone();
+        series.extend_from_slice(&keeper.monitored);
+        let w = applied.whiten(&series);
+        let w = finite(&w[keeper.reference.len()..]);
+        let cfg = DiagnosticsConfig {
+            fitted_params: applied.order,
+            ..Default::default()
+        };
+        match diagnose(&w, &cfg) {
+            Ok(d) => whitened = Some(d),
+            Err(e) => whitened_error = Some(e.to_string()),
+        }
+        whitening = fit;
+    }
+    let mut warnings = Vec::new();
+    let seen = if whiten.is_some() {
+        whitened.as_ref()
+    } else {
+        raw.as_ref()
+    };
+    let what = if whiten.is_some() {
+        "whitened residual"
+    } else {
+        "residual"
+    };
+    if let Some(d) = seen {
+        let failed: Vec<Assumption> = d
+            .failed
+            .iter()
+            .copied()
+            .filter(|a| !(scaled && *a == Assumption::ConstantVariance))
+            .collect();
+        if !failed.is_empty() {
+            let hint = match (whiten.is_some(), failed.contains(&Assumption::White)) {
+                (false, true) => {
+                    "; whiten it ([tests.whiten]) or calibrate the thresholds on comparable fault-free data"
+                }
+                (true, true) => {
+                    "; raise tests.whiten.max_order or calibrate the thresholds on comparable fault-free data"
+                }
+                _ if failed.contains(&Assumption::ConstantVariance) => {
+                    "; for the mean tests an adaptive scale ([tests.scale]) absorbs a slow variance drift"
+                }
+                _ => "",
+            };
+            warnings.push(format!(
+                "residual diagnostics ({what}, fault-free part [{from_s}, {to_s}) s): {}: the nominal false-alarm rates are not to be trusted{hint}",
+                d.verdict_of(&failed)
+                    .strip_suffix(": the nominal thresholds of the residual tests do not hold")
+                    .unwrap_or_default()
+            ));
+        }
+    } else if let Some(e) = if whiten.is_some() {
+        &whitened_error
+    } else {
+        &raw_error
+    } {
+        warnings.push(format!(
+            "residual diagnostics: not computed on the fault-free part [{from_s}, {to_s}) s: {e}"
+        ));
+    }
+    DiagnosticsReport {
+        from_s,
+        to_s,
+        samples: raw_values.len() as u64,
+        missing,
+        raw,
+        raw_error,
+        whitening,
+        whitened,
+        whitened_error,
+        warnings,
+    }
+}
+
+/// Writes `residual_acf.png|svg` into `dir`: the autocorrelation with its white-noise and Bartlett
+/// bands, and the segment variances, of the raw (and whitened) residual. `None` when there was
+/// nothing to diagnose.
+pub fn figure(dir: &Path, rep: &DiagnosticsReport) -> Result<Option<String>, AppError> {
+    let parts: Vec<(&str, &ResidualDiagnostics, usize, Marker)> = [
+        ("residual ε", rep.raw.as_ref(), 0, Marker::Circle),
+        (
+            "whitened residual",
+            rep.whitened.as_ref(),
+            1,
+            Marker::Triangle,
+        ),
+    ]
+    .into_iter()
+    .filter_map(|(l, d, c, m)| d.map(|d| (l, d, c, m)))
+    .collect();
+    let Some(first) = parts.first() else {
+        return Ok(None);
+    };
+    let lags = first.1.acf.values.len();
+    let mut acf = Panel {
+        title: format!(
+            "Residual autocorrelation, fault-free part [{:.4}, {:.4}) s",
+            rep.from_s, rep.to_s
+        ),
+        x_label: "lag (samples)".into(),
+        y_label: "autocorrelation r_k".into(),
+        legend: Legend::Right,
+        ..Default::default()
+    };
+    let x: Vec<f64> = (1..lags).map(|k| k as f64).collect();
+    let b = first.1.acf.white_band;
+    acf.series.push(Series {
+        label: format!(
+            "{:.0} % white-noise band ±{b:.3}",
+            100.0 * first.1.acf.confidence
+        ),
+        x: x.clone(),
+        y: vec![0.0; x.len()],
+        color: usize::MAX,
+        band: Some((vec![-b; x.len()], vec![b; x.len()])),
+        ..Default::default()
+    });
+    for (label, d, color, marker) in &parts {
+        let n = d.acf.values.len().min(lags);
+        let xs: Vec<f64> = (1..n).map(|k| k as f64).collect();
+        acf.series.push(Series {
+            label: format!("{label} (Ljung–Box p = {:.2e})", d.ljung_box.p_value),
+            x: xs.clone(),
+            y: d.acf.values[1..n].to_vec(),
+            color: *color,
+            no_line: true,
+            marker: *marker,
+            ..Default::default()
+        });
+        for sign in [1.0, -1.0] {
+            acf.series.push(Series {
+                label: if sign > 0.0 {
+                    format!("Bartlett band, {label}")
+                } else {
+                    String::new()
+                },
+                x: xs.clone(),
+                y: d.acf.bartlett_band[1..n].iter().map(|v| sign * v).collect(),
+                color: *color,
+                dashed: true,
+                ..Default::default()
+            });
+        }
+    }
+    let mut seg = Panel {
+        title: "Variance of consecutive segments (constant variance: flat)".into(),
+        x_label: "segment centre t".into(),
+        x_unit: "s".into(),
+        y_label: "segment variance".into(),
+        legend: Legend::Right,
+        ..Default::default()
+    };
+    for (label, d, color, marker) in &parts {
+        let m = d.segment_variances.len();
+        if m == 0 {
+            continue;
+        }
+        let w = (rep.to_s - rep.from_s) / m as f64;
+        seg.series.push(Series {
+            label: format!(
+                "{label} (CUSUM of squares p = {:.2e})",
+                d.cusum_of_squares.p_value
+            ),
+            x: (0..m).map(|i| rep.from_s + (i as f64 + 0.5) * w).collect(),
+            y: d.segment_variances.clone(),
+            color: *color,
+            marker: *marker,
+            ..Default::default()
+        });
+    }
+    let top = seg
+        .series
+        .iter()
+        .flat_map(|s| s.y.iter().copied())
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    if top > 0.0 {
+        seg.y_range = Some((0.0, 1.15 * top));
+    }
+    let name = plot::file_name("residual_acf");
+    plot::save(&dir.join(&name), &[acf, seg], 1000, 380)?;
+    Ok(Some(name))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fdi_traits::testing::{rng, standard_normal};
+
+    fn keeper(x: &[f64], reference: usize) -> ResidualKeeper {
+        let mut k = ResidualKeeper::new(10, 10 + reference as u64, x.len() as u64, 5);
+        k.reference = x[5..10 + reference].to_vec();
+        k.monitored = x[10 + reference..].to_vec();
+        k
+    }
+
+    #[test]
+    fn coloured_residual_warns_and_whitening_clears_it() {
+        let mut r = rng(11);
+        let mut s = 0.0;
+        let x: Vec<f64> = (0..6000)
+            .map(|_| {
+                s = 0.8 * s + standard_normal(&mut r);
+                s
+            })
+            .collect();
+        let k = keeper(&x, 2000);
+        let raw = residual_diagnostics(&k, None, false, 1e-3);
+        assert!(!raw.raw.as_ref().unwrap().white);
+        assert_eq!(raw.warnings.len(), 1, "{:?}", raw.warnings);
+        assert!(
+            raw.warnings[0].contains("[tests.whiten]"),
+            "{}",
+            raw.warnings[0]
+        );
+        assert_eq!(raw.samples, 6000 - 2010);
+        let w = residual_diagnostics(&k, Some(10), false, 1e-3);
+        assert_eq!(w.whitening.as_ref().unwrap().order, 1);
+        let wd = w.whitened.as_ref().unwrap();
+        assert!(wd.white, "{}", wd.verdict);
+        assert_eq!(wd.fitted_params, 1);
+        assert!(w.warnings.is_empty(), "{:?}", w.warnings);
+        // the report round-trips through JSON
+        let j = serde_json::to_string(&w).unwrap();
+        assert_eq!(serde_json::from_str::<DiagnosticsReport>(&j).unwrap(), w);
+    }
+
+    #[test]
+    fn too_short_a_part_is_reported_not_failed() {
+        let x: Vec<f64> = (0..40).map(|k| (k as f64).sin()).collect();
+        let k = keeper(&x, 25);
+        let rep = residual_diagnostics(&k, None, false, 1.0);
+        assert!(rep.raw.is_none());
+        assert!(rep.raw_error.as_ref().unwrap().contains("at least 20"));
+        assert!(
+            rep.warnings[0].contains("not computed"),
+            "{:?}",
+            rep.warnings
+        );
+    }
+}
