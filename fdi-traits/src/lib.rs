@@ -4,7 +4,7 @@
 //!
 //! | item | what |
 //! |---|---|
-//! | [`Real`] | the scalar (`f32`, `f64`) |
+//! | [`Real`] | the scalar (`f32`, `f64`; `fixed::Q15`, `fixed::Q31` with the `fixed` feature) |
 //! | [`Form`], [`Delta`], [`Shift`], [`DirectForm`] | operator forms as zero-sized markers |
 //! | [`ParamAlloc`], [`PVec`], [`PMat`] | one bundled nalgebra bound for `Const`/`Dyn` parameter sizes |
 //! | [`Plant`] | the simulated system (f64 truth, slice I/O, object-safe) |
@@ -90,6 +90,8 @@ pub mod dims;
 pub mod error;
 pub mod estimator;
 pub mod fault;
+#[cfg(feature = "fixed")]
+pub mod fixed;
 pub mod form;
 pub mod plant;
 pub mod real;

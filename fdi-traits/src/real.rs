@@ -2,7 +2,8 @@
 
 use core::fmt::Debug;
 
-/// Scalar type of a detector: `f32` or `f64` today (a simba fixed-point type fits the same bound).
+/// Scalar type of a detector: `f32`, `f64`, or the fixed-point `fixed::Fix<FRAC>` (`Q15`, `Q31`;
+/// feature `fixed`).
 ///
 /// It is nalgebra's [`RealField`](nalgebra::RealField) plus a handful of conversions. There is
 /// deliberately no `num_traits::Float` beside it: both traits define `sqrt`, `abs`, `max`, … and the
