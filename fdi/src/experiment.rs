@@ -82,8 +82,10 @@ pub struct Experiment {
     pub faults: FaultSchedule,
     /// The first faulty sample k_f = round(onset/dt) of the earliest event (`None`: no fault).
     pub fault_sample: Option<u64>,
-    /// Measurement noise σ (output units).
+    /// Measurement noise σ (output units; the stationary σ of coloured noise).
     pub noise_std: f64,
+    /// The rest of `[noise]` (coloured noise, ADC, variance drift), validated.
+    pub noise: fdi_plants::NoiseModel,
     /// The excitation.
     pub excitation: ExcitationSection,
     /// The model choice (structure, estimator, form, scalar, map).
@@ -253,6 +255,7 @@ impl Experiment {
         // [noise], [excitation]
         nonneg("noise.std", file.noise.std).map_err(value)?;
         magnitude("noise.std", file.noise.std).map_err(value)?;
+        let noise = file.noise.model(duration).map_err(value)?;
         let x = &file.excitation;
         nonneg("excitation.amplitude", x.amplitude).map_err(value)?;
         magnitude("excitation.amplitude", x.amplitude).map_err(value)?;
@@ -279,19 +282,25 @@ impl Experiment {
         // Build the plant once now (fault-free, then each fault event alone, then all of them), so
         // that an unstable loop or constants without a model are refused up front with the key
         // that causes them.
-        trial_builds(plant.as_ref(), plant_kind, &faults, dt, file.noise.std).map_err(
-            |(key, reason, unstable)| {
-                if unstable {
-                    AppError::UnstableLoop {
-                        file: origin.clone(),
-                        key,
-                        reason,
-                    }
-                } else {
-                    value((key, reason))
+        trial_builds(
+            plant.as_ref(),
+            plant_kind,
+            &faults,
+            dt,
+            file.noise.std,
+            &noise,
+        )
+        .map_err(|(key, reason, unstable)| {
+            if unstable {
+                AppError::UnstableLoop {
+                    file: origin.clone(),
+                    key,
+                    reason,
                 }
-            },
-        )?;
+            } else {
+                value((key, reason))
+            }
+        })?;
 
         // [structure], [estimator]
         let structure_kind = if file.structure.kind.is_empty() {
@@ -501,6 +510,7 @@ impl Experiment {
             faults,
             fault_sample,
             noise_std: file.noise.std,
+            noise,
             excitation: file.excitation.clone(),
             model,
             factory,
@@ -620,6 +630,7 @@ fn trial_builds(
     faults: &FaultSchedule,
     dt: f64,
     noise_std: f64,
+    noise: &fdi_plants::NoiseModel,
 ) -> Result<(), (String, String, bool)> {
     let build = |f: FaultSchedule| {
         plant
@@ -627,6 +638,7 @@ fn trial_builds(
                 dt,
                 faults: f,
                 noise_std,
+                noise: noise.clone(),
             })
             .map(|_| ())
     };

@@ -159,8 +159,12 @@ pub struct PlantContext {
     pub dt: f64,
     /// Faults of this run (empty for fault-free runs).
     pub faults: FaultSchedule,
-    /// Standard deviation of white Gaussian noise on the measured output (output units; `[noise]`).
+    /// Standard deviation of white Gaussian noise on the measured output (output units; `[noise]`);
+    /// with coloured noise its stationary standard deviation.
     pub noise_std: f64,
+    /// The rest of `[noise]`: coloured noise, ADC, variance drift (default: none). Plants built on
+    /// fdi-plants' `ClosedLoop`/`OpenLoop` pass it on as their config's `noise`.
+    pub noise: fdi_plants::NoiseModel,
 }
 
 /// A simulated plant ready to run: any [`Plant`] whose input 0 is the excitation w(k), and which of

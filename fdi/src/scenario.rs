@@ -253,18 +253,141 @@ pub struct EventTable {
     pub off: Option<f64>,
 }
 
-/// `[noise]`.
+/// `[noise]`: the measurement path (fdi-plants' `noise` module; docs/scenario-format.md).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NoiseSection {
-    /// Standard deviation of white Gaussian noise on the measured output (output units); 0 gives a
-    /// deterministic run.
+    /// Standard deviation of the Gaussian noise on the measured output (output units); with `ar` /
+    /// `ma` the **stationary** standard deviation of the coloured noise. 0 gives a deterministic run.
     pub std: f64,
+    /// AR coefficients a1 … ap (a number is an AR(1): `ar = 0.8` ≡ `ar = [0.8]`, so it sweeps).
+    #[serde(
+        deserialize_with = "one_or_many",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub ar: Vec<f64>,
+    /// MA coefficients m1 … mq (a number is an MA(1)).
+    #[serde(
+        deserialize_with = "one_or_many",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub ma: Vec<f64>,
+    /// ADC resolution, bits (with `adc_range`; a whole number, also written as a float by a sweep).
+    #[serde(
+        deserialize_with = "whole_bits",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub adc_bits: Option<u32>,
+    /// ADC input range [lo, hi] (output units; with `adc_bits`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adc_range: Option<[f64; 2]>,
+    /// `[noise.variance_drift]`: a slow variation of the noise variance.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub variance_drift: Option<VarianceDriftSection>,
 }
 
 impl Default for NoiseSection {
     fn default() -> Self {
-        NoiseSection { std: 1e-6 }
+        NoiseSection {
+            std: 1e-6,
+            ar: Vec::new(),
+            ma: Vec::new(),
+            adc_bits: None,
+            adc_range: None,
+            variance_drift: None,
+        }
+    }
+}
+
+/// `[noise.variance_drift]`: σ²(t) = σ²·(1 + amount·w(t)).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VarianceDriftSection {
+    /// `sine` (w = sin 2πt/period) | `linear` (w from −1 at t = 0 to +1 at t = period).
+    pub shape: fdi_plants::noise::DriftShape,
+    /// Relative variance change in [0, 1) (0.3: ±30 %).
+    pub amount: f64,
+    /// Sine period or ramp duration, s (default: the run's duration).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period: Option<f64>,
+}
+
+impl Default for VarianceDriftSection {
+    fn default() -> Self {
+        VarianceDriftSection {
+            shape: fdi_plants::noise::DriftShape::Sine,
+            amount: 0.3,
+            period: None,
+        }
+    }
+}
+
+/// A whole number of bits, given as an integer or as a float with no fractional part.
+fn whole_bits<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u32>, D::Error> {
+    let x = f64::deserialize(d)?;
+    if x.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&x) {
+        Ok(Some(x as u32))
+    } else {
+        Err(serde::de::Error::custom(format!(
+            "the number of ADC bits must be a whole number ≥ 0, got {x}"
+        )))
+    }
+}
+
+/// A number or an array of numbers.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(f64),
+        Many(Vec<f64>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(x) => vec![x],
+        OneOrMany::Many(v) => v,
+    })
+}
+
+impl NoiseSection {
+    /// The plants' noise model of this section, validated; `duration` is the run length (the drift's
+    /// default period). Errors name the key under `noise.`.
+    pub fn model(&self, duration: f64) -> Result<fdi_plants::NoiseModel, (String, String)> {
+        let adc = match (self.adc_bits, self.adc_range) {
+            (None, None) => None,
+            (Some(bits), Some(range)) => Some(fdi_plants::noise::Adc { bits, range }),
+            (Some(_), None) => {
+                return Err((
+                    "noise.adc_range".into(),
+                    "is required with noise.adc_bits: the ADC's input range [lo, hi] in output units"
+                        .into(),
+                ));
+            }
+            (None, Some(_)) => {
+                return Err((
+                    "noise.adc_bits".into(),
+                    "is required with noise.adc_range: the ADC's resolution in bits".into(),
+                ));
+            }
+        };
+        let m = fdi_plants::NoiseModel {
+            ar: self.ar.clone(),
+            ma: self.ma.clone(),
+            adc,
+            variance_drift: self.variance_drift.as_ref().map(|d| {
+                fdi_plants::noise::VarianceDrift {
+                    shape: d.shape,
+                    amount: d.amount,
+                    period: d.period.unwrap_or(duration),
+                }
+            }),
+        };
+        m.validate().map_err(|e| match e {
+            fdi_traits::FdiError::InvalidConfig { field, reason } => {
+                (format!("noise.{field}"), reason)
+            }
+            e => ("noise".into(), e.to_string()),
+        })?;
+        Ok(m)
     }
 }
 

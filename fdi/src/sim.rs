@@ -110,6 +110,7 @@ impl SimSource {
             dt,
             faults: exp.faults_of(kind),
             noise_std: exp.noise_std,
+            noise: exp.noise.clone(),
         })?;
         let n = sim.plant.n_outputs();
         if sim.measured >= n || sim.applied.is_some_and(|u| u >= n) || sim.plant.n_inputs() == 0 {

@@ -17,7 +17,10 @@
 //! # Measurement noise and sensor faults
 //! Noise: white Gaussian with σ = [`ClosedLoopConfig::noise_std`] (0 allowed: deterministic), one
 //! `StandardNormal` draw per sample from the `rng` passed to `step`, drawn whether or not a sensor
-//! fault is active. Sensor faults come from the plant's fault schedule: bias and drift add to y;
+//! fault is active; optionally coloured (ARMA, σ its stationary standard deviation), with a slowly
+//! varying variance and an ADC ([`ClosedLoopConfig::noise`], [`crate::noise`]). The controller sees
+//! the measured (noisy, quantised) value, so the noise reaches Δv through the loop; the excitation
+//! w(k) is added to the controller output (step 3), as a probe signal on a real rig is. Sensor faults come from the plant's fault schedule: bias and drift add to y;
 //! stuck-at holds the last finite measured value from before the episode; **dropout** reports NaN in
 //! `y_meas` (a missing sample: the detector's NaN policy applies) while the controller — which must
 //! not see NaN — holds the last finite measured value.
@@ -51,6 +54,7 @@ use fdi_traits::{FdiError, Plant};
 
 use crate::controller::{ClosedLoopLinear, PidConfig, PidController};
 use crate::measurement::Measurement;
+use crate::noise::NoiseModel;
 use crate::plant::{PhysicalPlant, fault_cases};
 
 /// Output index of the measured gap y_meas(k) (NaN during a sensor dropout).
@@ -78,6 +82,9 @@ pub struct ClosedLoopConfig {
     /// Standard deviation σ of the white Gaussian noise on the measured output, in its units (m for
     /// the MLV gap). Finite and ≥ 0.
     pub noise_std: f64,
+    /// Coloured noise, ADC and variance drift of the measurement path ([`crate::noise`]; default:
+    /// none, white noise of σ = `noise_std`). σ stays the noise's (stationary) standard deviation.
+    pub noise: NoiseModel,
     /// Build the loop even when its linearisation is unstable (spectral radius ≥ 1).
     pub allow_unstable: bool,
 }
@@ -87,6 +94,7 @@ impl Default for ClosedLoopConfig {
         ClosedLoopConfig {
             controller: PidConfig::default(),
             noise_std: 1e-6,
+            noise: NoiseModel::default(),
             allow_unstable: false,
         }
     }
@@ -123,7 +131,7 @@ impl<P: PhysicalPlant> ClosedLoop<P> {
         }
         let dt = plant.dt();
         let pid = PidController::new(&cfg.controller, dt)?;
-        let meas = Measurement::new(cfg.noise_std, dt, plant.faults())?;
+        let meas = Measurement::new(cfg.noise_std, &cfg.noise, dt, plant.faults())?;
         if !cfg.allow_unstable {
             for (label, factors) in fault_cases(plant.fault_parameters(), plant.faults()) {
                 let lin = plant.linearise(&factors)?;

@@ -11,6 +11,7 @@
 //! | [`ClosedLoop`] ([`ClosedLoopConfig`]) | plant + SPEC 2.3's reference controller + measurement path: an [`fdi_traits::Plant`] with input `[w, …]` and outputs `[y_meas, Δv, Δi, Δz]` |
 //! | [`OpenLoop`] ([`OpenLoopConfig`]) | plant + measurement path, refusing unstable plants unless allowed |
 //! | [`PidController`] ([`PidConfig`]), [`ClosedLoopLinear`] | the reference controller; the augmented discrete closed loop for pole checks |
+//! | [`noise`] ([`NoiseModel`]) | the measurement path's options beyond white noise: ARMA coloured noise (σ its stationary std), ADC quantisation and saturation, a slowly varying variance |
 //! | [`excitation`] | PRBS (SPEC 2.3's LFSR), steps, sines, white noise, all sample-indexed |
 //! | [`faults`] | parameter faults compiled for the per-sample path; schedule splitting |
 //! | [`integrate`], [`lti`] | RK4 with sub-steps; exact ZOH in fixed-size storage |
@@ -77,6 +78,7 @@ pub mod lti;
 mod measurement;
 pub mod mlv;
 pub mod models;
+pub mod noise;
 pub mod open_loop;
 pub mod plant;
 
@@ -90,5 +92,6 @@ pub use mlv::{MLV_FAULT_PARAMETERS, Mlv, MlvConfig, MlvParams, MlvVariant};
 pub use models::{
     MlvFull3Map, MlvFull3Model, MlvPaper2Map, MlvPaper2Model, mlv_full3_model, mlv_paper2_model,
 };
+pub use noise::NoiseModel;
 pub use open_loop::{OpenLoop, OpenLoopConfig};
 pub use plant::{LinearModel, PhysicalPlant};

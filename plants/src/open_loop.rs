@@ -5,7 +5,8 @@
 //! Inputs: the plant's own (`[v, τ_L]` for the DC motor; only the first is required, missing
 //! trailing inputs are 0). Outputs: `[y_meas(k), true outputs…]`, e.g. `["w_meas", "w", "i"]` for the
 //! DC motor; y_meas is output 0 plus noise and the schedule's sensor faults, with the same rules as
-//! [`ClosedLoop`](crate::ClosedLoop) (one `StandardNormal` draw per sample when σ > 0; dropout = NaN).
+//! [`ClosedLoop`](crate::ClosedLoop) (one `StandardNormal` draw per sample when σ > 0; dropout = NaN; the options of
+//! [`OpenLoopConfig::noise`]).
 //!
 //! # Stability
 //! [`OpenLoop::new`] computes the poles of the plant's linearisation for the nominal parameters, each
@@ -30,6 +31,7 @@ use alloc::vec::Vec;
 use fdi_traits::{FdiError, Plant};
 
 use crate::measurement::Measurement;
+use crate::noise::NoiseModel;
 use crate::plant::{PhysicalPlant, fault_cases};
 
 /// Configuration of an [`OpenLoop`]. `Default`: no noise, stability check on.
@@ -44,6 +46,8 @@ pub struct OpenLoopConfig {
     pub allow_unstable: bool,
     /// σ of the white Gaussian noise on the measured output 0 (its units). Finite and ≥ 0.
     pub noise_std: f64,
+    /// Coloured noise, ADC and variance drift of the measurement path ([`crate::noise`]).
+    pub noise: NoiseModel,
 }
 
 /// A plant driven open loop (module docs).
@@ -68,7 +72,7 @@ impl<P: PhysicalPlant> OpenLoop<P> {
                 ),
             });
         }
-        let meas = Measurement::new(cfg.noise_std, plant.dt(), plant.faults())?;
+        let meas = Measurement::new(cfg.noise_std, &cfg.noise, plant.dt(), plant.faults())?;
         if !cfg.allow_unstable {
             for (label, factors) in fault_cases(plant.fault_parameters(), plant.faults()) {
                 let lin = plant.linearise(&factors)?;

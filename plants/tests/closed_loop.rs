@@ -470,6 +470,7 @@ fn open_loop_is_refused_for_the_unstable_mlv() {
             OpenLoopConfig {
                 allow_unstable: true,
                 noise_std: 0.0,
+                ..Default::default()
             },
         )
         .unwrap();

@@ -299,6 +299,7 @@ fn nonlinear_gap_closing_is_a_divergence() {
         OpenLoopConfig {
             allow_unstable: true,
             noise_std: 0.0,
+            ..Default::default()
         },
     )
     .unwrap();

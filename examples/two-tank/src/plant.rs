@@ -403,6 +403,7 @@ impl PlantPlugin for TwoTankPlant {
             OpenLoopConfig {
                 allow_unstable: false,
                 noise_std: ctx.noise_std,
+                noise: ctx.noise.clone(),
             },
         )?;
         Ok(SimPlant {

@@ -133,6 +133,7 @@ impl PlantPlugin for DcMotorPlant {
             OpenLoopConfig {
                 allow_unstable: false,
                 noise_std: ctx.noise_std,
+                noise: ctx.noise.clone(),
             },
         )?;
         Ok(SimPlant {

@@ -267,6 +267,7 @@ impl PlantPlugin for MlvPlant {
             ClosedLoopConfig {
                 controller: c.controller,
                 noise_std: ctx.noise_std,
+                noise: ctx.noise.clone(),
                 allow_unstable: false,
             },
         )
