@@ -1,5 +1,6 @@
 //! Fault-free runs with white residuals: each window test's per-sample false-alarm rate, measured and
-//! summarised by the Monte Carlo code (runs as batches), lies inside its 99.9 % interval around α.
+//! summarised by the Monte Carlo code (runs as batches), lies inside its 99.9 % interval around α,
+//! and the run's residual diagnostics pass (their false flags stay within their 5 % size).
 //!
 //! The "plant" is an estimator-friendly synthetic one: y(k) = 2·u(k) + e(k) with u, e i.i.d. normal,
 //! identified by a static-gain structure (φ = u, no filters) and the delta RLS without forgetting.
@@ -11,8 +12,9 @@ use nalgebra::{Const, Matrix1, Vector1};
 use rand::SeedableRng;
 
 use fdi::detector::{Detector, Recorded, run};
-use fdi::montecarlo::{RunRow, TestRow, threshold_stats};
-use fdi::observe::{DetectionTracker, Twin};
+use fdi::montecarlo::{DiagnosticFlags, RunRow, TestRow, threshold_stats};
+use fdi::observe::{DetectionTracker, ResidualKeeper, Twin};
+use fdi::report::diagnostics::residual_diagnostics;
 use fdi::sim::RunKind;
 use fdi_estimators::{DeltaRls, ExpForgetting, RlsConfig};
 use fdi_tests::{ChiSquareConfig, FisherConfig, Reference, StudentConfig, TestSpec};
@@ -73,6 +75,7 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
     let steps = 25_000u64;
     let monitor = 10_000;
     let mut rows = Vec::new();
+    let mut flagged = 0u64;
     for i in 0..runs {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + i);
         let u: Vec<f64> = (0..steps).map(|_| standard_normal(&mut rng)).collect();
@@ -89,7 +92,12 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
         let mut det = Detector::new(model.clone(), est, bank);
         let mut src = Recorded { dt: 1e-4, u, y };
         let mut tracker = DetectionTracker::new(monitor, None, 0, vec![Twin::None; 3]);
-        run(&mut det, &mut src, steps, &mut [&mut tracker]).unwrap();
+        let mut keeper = ResidualKeeper::new(5000, monitor, steps, 0);
+        run(&mut det, &mut src, steps, &mut [&mut tracker, &mut keeper]).unwrap();
+        let diag = residual_diagnostics(&keeper, None, false, 1e-4);
+        let d = diag.raw.as_ref().unwrap();
+        assert_eq!(d.samples, (steps - monitor) as usize);
+        flagged += !d.passed() as u64;
         rows.push(RunRow {
             point: 0,
             run: i,
@@ -110,9 +118,14 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
             model_after: vec![],
             physical_before: vec![],
             physical_after: vec![],
-            diagnostics: Default::default(),
+            diagnostics: DiagnosticFlags::of(d),
         });
     }
+    // The residual diagnostics pass on these white residuals: any flag in at most 5 % of the runs
+    // (the verdict's size), within the Clopper–Pearson interval of the count.
+    let ci = fdi_tests::metrics::clopper_pearson(flagged, runs, 0.999).unwrap();
+    eprintln!("residual diagnostics: {flagged} of {runs} runs flagged");
+    assert!(ci.low <= 0.05, "{flagged} of {runs} white runs flagged");
     let refs: Vec<&RunRow> = rows.iter().collect();
     for (t, name) in names.iter().enumerate() {
         let s = threshold_stats(&refs, t, false, 0.999).unwrap();
