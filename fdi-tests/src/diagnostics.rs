@@ -352,7 +352,10 @@ pub fn jarque_bera(x: &[f64]) -> Result<JarqueBera, FdiError> {
 /// Survival function of the Kolmogorov distribution (sup of a Brownian bridge's |W⁰|):
 /// Q(x) = 2 Σ_{j≥1} (−1)^{j−1} e^{−2j²x²} for x ≥ 1, and 1 − (√(2π)/x) Σ_{j≥1}
 /// e^{−(2j−1)²π²/(8x²)} below (the two classical series; each stops when its terms no longer change
-/// the sum, after at most [`KOLMOGOROV_MAX_TERMS`]). scipy `special.kolmogorov`.
+/// the sum, after at most [`KOLMOGOROV_MAX_TERMS`]). scipy `special.kolmogorov`. Written here
+/// because statrs (the crate's distributions) has no Kolmogorov distribution; the series are the
+/// textbook ones (e.g. Marsaglia, Tsang & Wang 2003, J. Stat. Softw. 8(18), eq. 1 and its Jacobi
+/// transform), checked against scipy to 1e-12.
 pub fn kolmogorov_sf(x: f64) -> f64 {
     if x.is_nan() {
         return f64::NAN;

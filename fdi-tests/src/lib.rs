@@ -51,6 +51,10 @@
 //!   runs with runs as batches.
 //! * [`isolate`] (std): ratios after/before of physical parameters, band and delta-method interval
 //!   rules, fault size, signature matching (SPEC 6).
+//! * [`diagnostics`] (std): do the tests' assumptions hold? Autocorrelation with bands, Ljung–Box,
+//!   Jarque–Bera, a CUSUM of squares, and a verdict ([`diagnostics::diagnose`]).
+//! * [`whiten`] (std): AR prewhitening ([`Whitened`], Yule–Walker / Levinson–Durbin, order by BIC)
+//!   and an EWMA scale ([`Scaled`]) as wrappers of any residual test.
 //!
 //! ## Features
 //!

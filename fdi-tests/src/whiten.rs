@@ -349,7 +349,7 @@ pub struct Whitened<T, R> {
     cfg: WhitenConfig,
     col: Collector<T>,
     fit: Option<ArFit>,
-    /// The last p centred-free raw residuals (oldest first), NaN for missing ones.
+    /// The last p raw residuals (oldest first), NaN for missing ones.
     hist: Vec<f64>,
 }
 
