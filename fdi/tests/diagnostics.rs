@@ -28,7 +28,7 @@ fn run(dir: &Path, name: &str, extra: &str) -> (Value, String) {
     assert!(out.join("residual_acf.png").exists());
     let s: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["schema_version"], 3);
+    assert_eq!(s["schema_version"], fdi::report::RUN_SCHEMA_VERSION);
     (s["residual_diagnostics"].clone(), stderr)
 }
 
