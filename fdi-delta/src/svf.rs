@@ -23,6 +23,16 @@
 //! arithmetic, x_i + dt·x_{i−1}; they differ in row 1, where the shift form multiplies by the rounded
 //! coefficients 1 − dt·e_{n−1}, −dt·e_{n−2}, … and the delta form adds dt times the increment.
 //!
+//! # Time scaling ρ = δ/σ (fixed point)
+//!
+//! [`Svf::with_time_scale`] realises the same filter in ρ = δ/σ: the stored state is
+//! x̃_i = σ^{i+1}·x_i = [σ·δ^{n−1}s_f, σ²·δ^{n−2}s_f, …, σⁿ·s_f], which for σ ≈ η has the magnitude of
+//! the input s in every entry (x_i itself shrinks like η^{−(i+1)}: 1e-5 of s for s_f at η = 300,
+//! n = 2, which a fixed binary point cannot hold). Every form then runs the code above with dt
+//! replaced by h = dt·σ and e_j by ẽ_j = e_j/σ^{j+1} = C(n, j+1)·(η/σ)^{j+1} (binomials for σ = η);
+//! the direct form's poles p = 1 − η·dt are unchanged, its gain is hⁿ. σ = 1 is [`Svf::new`]
+//! (bit-identical to the unscaled filter). [`Svf::output`] returns x̃.
+//!
 //! Stability: the filter's discrete poles are all at p = 1 − η·dt, so it is stable iff 0 < η·dt < 2
 //! (η = 300 → dt < 6.667 ms); [`Svf::new`] refuses other values with the limit in the message.
 //!
@@ -78,9 +88,11 @@ impl<T: Real, const N: usize> SvfState<T, N> {
 pub struct Svf<T, F, const N: usize> {
     eta: f64,
     dt: f64,
-    /// e_{n−1}, …, e_0 (the first row of −Ē) in `T`.
+    /// Time scale σ of ρ = δ/σ (1: unscaled).
+    sigma: f64,
+    /// ẽ_{n−1}, …, ẽ_0 (the first row of −Ē in ρ; e_j itself for σ = 1) in `T`.
     e: [T; N],
-    /// dt in `T`.
+    /// h = dt·σ in `T`.
     dt_t: T,
     /// Shift form: first row of I + dt·Ē, rounded to `T`.
     row0: [T; N],
@@ -88,7 +100,7 @@ pub struct Svf<T, F, const N: usize> {
     c: [T; N],
     /// Direct form: dtⁿ in `T`.
     gain: T,
-    /// Direct form: 1/dt in `T`.
+    /// Direct form: 1/h in `T`.
     inv_dt: T,
     _form: PhantomData<F>,
 }
@@ -132,6 +144,19 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
     /// ([`FdiError::InvalidConfig`]), N = 0 (`InvalidConfig { field: "order" }`), η·dt ≥ 2
     /// ([`FdiError::Unstable`], the message gives the limit on dt).
     pub fn new(eta: f64, dt: f64) -> Result<Self, FdiError> {
+        Self::with_time_scale(eta, dt, 1.0)
+    }
+
+    /// The filter (δ + η)ᴺ realised in ρ = δ/σ (module docs): the state is x̃_i = σ^{i+1}·x_i.
+    /// Errors as [`Svf::new`], and `InvalidConfig { field: "time_scale" }` unless σ is finite and
+    /// positive.
+    pub fn with_time_scale(eta: f64, dt: f64, sigma: f64) -> Result<Self, FdiError> {
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return Err(FdiError::invalid(
+                "time_scale",
+                format!("time scale σ of ρ = δ/σ must be finite and > 0 (1/s), got {sigma}"),
+            ));
+        }
         if N == 0 {
             return Err(FdiError::invalid(
                 "order",
@@ -145,35 +170,38 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
         let mut row0 = [T::zero(); N];
         let p = 1.0 - eta * dt;
         let mut binom = 1.0_f64; // C(N, i+1) built iteratively
-        let mut eta_pow = 1.0_f64;
+        let mut eta_pow = 1.0_f64; // (η/σ)^{i+1}
         let mut mp_pow = 1.0_f64; // (−p)^{i+1}
+        let h = dt * sigma;
+        let r = eta / sigma;
         for i in 0..N {
             binom = binom * (N - i) as f64 / (i + 1) as f64;
-            eta_pow *= eta;
+            eta_pow *= r;
             mp_pow *= -p;
             let ei = binom * eta_pow;
             e[i] = T::lit(ei);
             // (z − p)^N: coefficient of z^{N−1−i} = C(N, i+1)(−p)^{i+1}.
             c[i] = T::lit(binom * mp_pow);
             row0[i] = if i == 0 {
-                T::lit(1.0 - dt * ei)
+                T::lit(1.0 - h * ei)
             } else {
-                T::lit(-dt * ei)
+                T::lit(-h * ei)
             };
         }
         let mut gain = 1.0_f64;
         for _ in 0..N {
-            gain *= dt;
+            gain *= h;
         }
         Ok(Svf {
             eta,
             dt,
+            sigma,
             e,
-            dt_t: T::lit(dt),
+            dt_t: T::lit(h),
             row0,
             c,
             gain: T::lit(gain),
-            inv_dt: T::lit(1.0 / dt),
+            inv_dt: T::lit(1.0 / h),
             _form: PhantomData,
         })
     }
@@ -186,6 +214,11 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
     /// Sampling period, s.
     pub fn dt(&self) -> f64 {
         self.dt
+    }
+
+    /// Time scale σ of ρ = δ/σ (1 for [`Svf::new`]).
+    pub fn time_scale(&self) -> f64 {
+        self.sigma
     }
 
     /// The form of this realisation.
@@ -206,7 +239,8 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
         out
     }
 
-    /// The coefficients e_{n−1}, …, e_0 as rounded to `T` (those the filter uses).
+    /// The coefficients as rounded to `T` (those the filter uses): e_{n−1}, …, e_0, or in ρ = δ/σ
+    /// ẽ_j = e_j/σ^{j+1}.
     pub fn coefficients_t(&self) -> &[T; N] {
         &self.e
     }
@@ -259,8 +293,8 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
     }
 
     /// The filter state [δ^{n−1}s_f(k), …, δs_f(k), s_f(k)] (identical for the three forms in exact
-    /// arithmetic). For `DirectForm` the derivatives are forward difference quotients of the stored
-    /// outputs.
+    /// arithmetic), each entry times σ^{i+1} with a time scale (module docs). For `DirectForm` the
+    /// derivatives are forward difference quotients of the stored outputs.
     #[inline(always)]
     pub fn output(&self, st: &SvfState<T, N>) -> [T; N] {
         match F::KIND {
@@ -311,6 +345,42 @@ mod tests {
         g.step(&mut w, 1.0);
         g.step(&mut w, 1.0);
         assert_eq!(g.output(&w), [0.375]);
+    }
+
+    /// ρ = δ/σ: the scaled state is σ^{i+1} times the unscaled one, in every form.
+    #[test]
+    fn time_scaled_state_is_the_scaled_unscaled_state() {
+        fn check<F: fdi_traits::Form>() {
+            let (eta, dt, sigma) = (300.0, 1e-4, 256.0);
+            let f = Svf::<f64, F, 3>::new(eta, dt).unwrap();
+            let g = Svf::<f64, F, 3>::with_time_scale(eta, dt, sigma).unwrap();
+            let (mut x, mut y) = (f.init(), g.init());
+            let mut worst = 0.0_f64;
+            for k in 0..3000 {
+                let s = (k as f64 * 7e-3).sin() + 0.3;
+                f.step(&mut x, s);
+                g.step(&mut y, s);
+                let (a, b) = (f.output(&x), g.output(&y));
+                for i in 0..3 {
+                    let want = a[i] * sigma.powi(i as i32 + 1);
+                    worst = worst.max((b[i] - want).abs() / want.abs().max(1e-3));
+                }
+            }
+            // the two realisations round differently: a few hundred eps (direct form: its
+            // difference quotients amplify rounding by 1/(η·dt)² ≈ 1e3, docs/numerics.md §3.2)
+            let tol = if F::KIND == OperatorForm::DirectForm { 1e-9 } else { 1e-12 };
+            assert!(worst < tol, "{:?}: {worst}", F::KIND);
+        }
+        check::<Delta>();
+        check::<Shift>();
+        check::<DirectForm>();
+        let g = Svf::<f64, Delta, 2>::with_time_scale(300.0, 1e-4, 300.0).unwrap();
+        assert_eq!(g.coefficients_t(), &[2.0, 1.0]); // (ρ + 1)²
+        assert_eq!(g.coefficients(), [600.0, 90_000.0]);
+        assert!(matches!(
+            Svf::<f64, Delta, 2>::with_time_scale(300.0, 1e-4, 0.0),
+            Err(FdiError::InvalidConfig { field: "time_scale", .. })
+        ));
     }
 
     #[test]

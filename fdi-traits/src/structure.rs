@@ -86,6 +86,13 @@ pub trait ModelStructure {
     where
         DefaultAllocator: ParamAlloc<Self::Np>;
 
+    /// Typical magnitudes `[u_s, y_s]` of the samples in scaled coordinates: the ADC boundary (the
+    /// runner) divides u(k) and y(k) by them before the cast to `T`, and the target and residual are
+    /// then in units of y_s (fixed point: fdi-delta's `Scaled`). Default `[1, 1]` (physical units).
+    fn sample_scale(&self) -> [f64; 2] {
+        [1.0, 1.0]
+    }
+
     /// Writes the named model parameters (in `info().model_names` order) into `out`.
     /// Default: θ itself.
     fn model_parameters(&self, theta: &PVec<Self::T, Self::Np>, out: &mut [f64])

@@ -7,7 +7,7 @@ use fdi_traits::{
 };
 use nalgebra::{DefaultAllocator, DimName};
 
-use super::{DEFAULT_DT, DEFAULT_ETA, NoOffset, Offset, P0Scaling};
+use super::{DEFAULT_DT, DEFAULT_ETA, NoOffset, Offset, P0Scaling, ScaleInfo, Scaled};
 use crate::svf::{Svf, SvfState};
 
 /// Configuration of [`Full3`] (defaults: SPEC 7).
@@ -82,6 +82,7 @@ pub struct Full3<T, F, O = NoOffset> {
     svf: Svf<T, F, 3>,
     e: [f64; 3],
     info: StructureInfo,
+    scale: Option<ScaleInfo<5>>,
     _o: PhantomData<O>,
 }
 
@@ -105,8 +106,24 @@ impl<T: Real, F: Form, O: Offset> Full3<T, F, O> {
             cfg,
             svf,
             info,
+            scale: None,
             _o: PhantomData,
         })
+    }
+
+    /// The same structure in scaled coordinates for fixed point (module docs of
+    /// [`structure`](super)): filters in ρ = δ/σ, samples divided by `s.u_s`, `s.y_s` at the ADC,
+    /// θ_i = m_i·θ̃_i with m = [σ, σ², σ³, σ³·y_s/u_s] (+ σ³·y_s for the offset).
+    pub fn scaled(mut self, s: Scaled) -> Result<Self, FdiError> {
+        s.validate()?;
+        let sigma = s.time.sigma(self.cfg.eta);
+        self.svf = Svf::with_time_scale(self.cfg.eta, self.cfg.dt, sigma)?;
+        let s3 = sigma * sigma * sigma;
+        self.scale = Some(ScaleInfo {
+            m: [sigma, sigma * sigma, s3, s3 * s.y_s / s.u_s, s3 * s.y_s],
+            sample: [s.u_s, s.y_s],
+        });
+        Ok(self)
     }
 
     /// The configuration.
@@ -152,9 +169,12 @@ impl<T: Real, F: Form, O: Offset> Full3<T, F, O> {
             s.v_s / e3,
             1.0 / e3,
         ];
-        Ok(PVec::<T, O::Np4>::from_fn(|i, _| {
-            T::lit(s.p0 / (sc[i] * sc[i]))
-        }))
+        let mut p = [0.0; 5];
+        for (pi, si) in p.iter_mut().zip(sc) {
+            *pi = s.p0 / (si * si);
+        }
+        ScaleInfo::p0(&self.scale, &mut p);
+        Ok(PVec::<T, O::Np4>::from_fn(|i, _| T::lit(p[i])))
     }
 }
 
@@ -209,6 +229,10 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for Full3<T, F, O> {
         Regression { k, phi, y }
     }
 
+    fn sample_scale(&self) -> [f64; 2] {
+        self.scale.map_or([1.0, 1.0], |s| s.sample)
+    }
+
     fn model_parameters(&self, theta: &PVec<T, O::Np4>, out: &mut [f64])
     where
         DefaultAllocator: ParamAlloc<O::Np4>,
@@ -217,6 +241,7 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for Full3<T, F, O> {
         for (t, v) in th.iter_mut().zip(theta.iter()) {
             *t = v.to_f64();
         }
+        ScaleInfo::unscale(&self.scale, &mut th);
         for (o, v) in out.iter_mut().zip(self.model_of(&th).iter()) {
             *o = *v;
         }

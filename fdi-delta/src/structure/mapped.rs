@@ -145,6 +145,10 @@ impl<S: ModelStructure, P: PhysicalMap> ModelStructure for Mapped<S, P> {
         self.inner.regress(st, k, u, y)
     }
 
+    fn sample_scale(&self) -> [f64; 2] {
+        self.inner.sample_scale()
+    }
+
     #[inline]
     fn model_parameters(&self, theta: &PVec<S::T, S::Np>, out: &mut [f64])
     where

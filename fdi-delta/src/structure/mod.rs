@@ -47,6 +47,23 @@
 //! estimator needs P_shift(0) = (dt·λz/Γ)·P_delta(0) (SPEC 4.2) for the two to agree: multiply by
 //! [`shift_p0_factor`].
 
+//! # Scaled coordinates (fixed point)
+//! In physical units the MLV's regressors span y_s/η … y_s/η³ (1e-10…1e-13 m) and P(0) reaches
+//! 1e25: no fixed binary point holds both. [`SecondOrder::scaled`] and [`Full3::scaled`] move the
+//! same structure into coordinates where every quantity is O(1) (the [`Scaled`] option): the samples
+//! are divided by their typical magnitudes (ũ = u/u_s, ỹ = y/y_s, at the ADC boundary through
+//! [`sample_scale`](fdi_traits::ModelStructure::sample_scale)), the filters run in ρ = δ/σ
+//! ([`Svf::with_time_scale`](crate::svf::Svf::with_time_scale), σ = η or a power of two; the
+//! prefilter with σ_p = 1/tm or a power of two), and φ̃ is the scaled filter state itself. Then
+//! θ̃_i = θ_i/m_i with m = [σ, σ², σ²σ_p·y_s/u_s] (second order, + σ²σ_p·y_s for the offset) or
+//! [σ, σ², σ³, σ³·y_s/u_s] (+ σ³·y_s) for `full3`, and P(0) = diag(y_s²·P_ii/m_i²) — p0·I for
+//! σ = η — with the estimator's Γ unchanged: the RLS recursion is equivariant under this change of
+//! coordinates, so θ̂ = m ⊙ θ̃̂ (reported through `model_parameters`, in f64) and the innovation
+//! scale are those of the physical coordinates up to rounding, and the residual is ε/y_s (the window
+//! tests standardise by their reference window, so they are unaffected). Estimated θ̃ and its
+//! covariance are in the scaled coordinates; covariance modifiers with absolute bounds (trace or
+//! eigenvalue limits, random-walk Q) then act on P̃.
+
 mod full3;
 mod mapped;
 mod second_order;
@@ -98,6 +115,84 @@ impl Offset for WithOffset {
     const ON: bool = true;
     type Np3 = U4;
     type Np4 = U5;
+}
+
+/// The time scale σ of ρ = δ/σ in [`Scaled`] coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
+pub enum TimeScale {
+    /// σ = the filter's own rate (η for the SVF, 1/tm for the prefilter): ẽ are binomials.
+    Rate,
+    /// σ = the power of two nearest to the rate in log (2⁸ = 256 for η = 300): the ρ = δ/2^k of
+    /// the word-length study, whose scaling by σ is a shift in hardware.
+    Pow2,
+}
+
+impl TimeScale {
+    /// σ for a filter of rate `rate` (1/s).
+    pub fn sigma(self, rate: f64) -> f64 {
+        match self {
+            TimeScale::Rate => rate,
+            TimeScale::Pow2 => libm::exp2(libm::round(libm::log2(rate))),
+        }
+    }
+}
+
+/// Scaled coordinates for fixed-point detectors (module docs): the time scale of the filters and
+/// the typical magnitudes of the samples (those of the P(0) scaling).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scaled {
+    /// σ of ρ = δ/σ.
+    pub time: TimeScale,
+    /// Typical output magnitude y_s (the ADC divides y by it).
+    pub y_s: f64,
+    /// Typical input magnitude u_s (the ADC divides u by it).
+    pub u_s: f64,
+}
+
+impl Scaled {
+    pub(crate) fn validate(&self) -> Result<(), FdiError> {
+        for (field, v) in [("y_s", self.y_s), ("u_s", self.u_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(FdiError::invalid(
+                    field,
+                    format!("a sample scale must be finite and > 0, got {v}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What a structure in scaled coordinates keeps: θ_i = m_i·θ̃_i and the sample scales.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct ScaleInfo<const N: usize> {
+    pub(crate) m: [f64; N],
+    pub(crate) sample: [f64; 2],
+}
+
+impl<const N: usize> ScaleInfo<N> {
+    /// θ (physical coordinates) of θ̃, in place.
+    pub(crate) fn unscale(this: &Option<Self>, th: &mut [f64]) {
+        if let Some(s) = this {
+            for (t, m) in th.iter_mut().zip(s.m.iter()) {
+                *t *= m;
+            }
+        }
+    }
+    /// P(0) of θ̃ from the physical one: y_s²·P_ii/m_i².
+    pub(crate) fn p0(this: &Option<Self>, p: &mut [f64]) {
+        if let Some(s) = this {
+            let ys = s.sample[1];
+            for (x, m) in p.iter_mut().zip(s.m.iter()) {
+                *x *= ys * ys / (m * m);
+            }
+        }
+    }
 }
 
 /// Typical magnitudes for the P(0) scaling of SPEC 3.5.

@@ -15,7 +15,7 @@ use fdi_traits::{
 };
 use nalgebra::{DefaultAllocator, DimName};
 
-use super::{DEFAULT_DT, DEFAULT_ETA, NoOffset, Offset, P0Scaling};
+use super::{DEFAULT_DT, DEFAULT_ETA, NoOffset, Offset, P0Scaling, ScaleInfo, Scaled};
 use crate::svf::{Svf, SvfState};
 
 /// Configuration of [`SecondOrder`].
@@ -100,6 +100,7 @@ pub struct SecondOrder<T, F, O = NoOffset> {
     pre: Option<Svf<T, F, 1>>,
     e: [f64; 2],
     info: StructureInfo,
+    scale: Option<ScaleInfo<4>>,
     _o: PhantomData<O>,
 }
 
@@ -107,7 +108,11 @@ static THETA: [&str; 4] = ["e1-a1", "e0-a0", "b0", "offset"];
 static MODEL: [&str; 4] = ["a0", "a1", "b0", "offset"];
 
 /// Validates and builds the input prefilter 1/(δ + 1/tm).
-pub(crate) fn prefilter<T: Real, F: Form>(tm: f64, dt: f64) -> Result<Svf<T, F, 1>, FdiError> {
+pub(crate) fn prefilter<T: Real, F: Form>(
+    tm: f64,
+    dt: f64,
+    sigma: f64,
+) -> Result<Svf<T, F, 1>, FdiError> {
     if !(tm.is_finite() && tm > 0.0) {
         return Err(FdiError::invalid(
             "tm",
@@ -124,7 +129,7 @@ pub(crate) fn prefilter<T: Real, F: Form>(tm: f64, dt: f64) -> Result<Svf<T, F, 
             ),
         });
     }
-    Svf::new(1.0 / tm, dt)
+    Svf::with_time_scale(1.0 / tm, dt, sigma)
 }
 
 impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
@@ -138,7 +143,7 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
         };
         let svf = Svf::<T, F, 2>::new(cfg.eta, cfg.dt)?;
         let pre = match cfg.tm {
-            Some(tm) => Some(prefilter::<T, F>(tm, cfg.dt)?),
+            Some(tm) => Some(prefilter::<T, F>(tm, cfg.dt, 1.0)?),
             None => None,
         };
         let np = if O::ON { 4 } else { 3 };
@@ -155,8 +160,41 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
             svf,
             pre,
             info,
+            scale: None,
             _o: PhantomData,
         })
+    }
+
+    /// The same structure in scaled coordinates for fixed point (module docs of
+    /// [`structure`](super)): filters in ρ = δ/σ, samples divided by `s.u_s`, `s.y_s` at the ADC,
+    /// θ_i = m_i·θ̃_i with m = [σ, σ², σ²σ_p·y_s/u_s] (+ σ²σ_p·y_s), σ_p = 1 without prefilter.
+    ///
+    /// ```
+    /// use fdi_delta::structure::{Scaled, SecondOrder, SecondOrderConfig, TimeScale, P0Scaling};
+    /// use fdi_traits::{Delta, ModelStructure};
+    /// let cfg = SecondOrderConfig { tm: Some(1.0 / 200.0), ..Default::default() };
+    /// let s = SecondOrder::<f64, Delta>::new(cfg).unwrap()
+    ///     .scaled(Scaled { time: TimeScale::Rate, y_s: 1e-5, u_s: 1.0 }).unwrap();
+    /// assert_eq!(s.sample_scale(), [1.0, 1e-5]);
+    /// // P(0) is p0·I in ρ = δ/η coordinates (up to the rounding of the two formulas)
+    /// let p0 = s.p0_diagonal(&P0Scaling { y_s: 1e-5, ..Default::default() }).unwrap();
+    /// assert!(p0.iter().all(|p| (p / 1e6 - 1.0).abs() < 1e-12));
+    /// ```
+    pub fn scaled(mut self, s: Scaled) -> Result<Self, FdiError> {
+        s.validate()?;
+        let sigma = s.time.sigma(self.cfg.eta);
+        self.svf = Svf::with_time_scale(self.cfg.eta, self.cfg.dt, sigma)?;
+        let mut sp = 1.0;
+        if let Some(tm) = self.cfg.tm {
+            sp = s.time.sigma(1.0 / tm);
+            self.pre = Some(prefilter::<T, F>(tm, self.cfg.dt, sp)?);
+        }
+        let s2 = sigma * sigma;
+        self.scale = Some(ScaleInfo {
+            m: [sigma, s2, s2 * sp * s.y_s / s.u_s, s2 * sp * s.y_s],
+            sample: [s.u_s, s.y_s],
+        });
+        Ok(self)
     }
 
     /// The configuration.
@@ -196,9 +234,12 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
             s.v_s * g / (eta * eta),
             g / (eta * eta),
         ];
-        Ok(PVec::<T, O::Np3>::from_fn(|i, _| {
-            T::lit(s.p0 / (sc[i] * sc[i]))
-        }))
+        let mut p = [0.0; 4];
+        for (pi, si) in p.iter_mut().zip(sc) {
+            *pi = s.p0 / (si * si);
+        }
+        ScaleInfo::p0(&self.scale, &mut p);
+        Ok(PVec::<T, O::Np3>::from_fn(|i, _| T::lit(p[i])))
     }
 }
 
@@ -271,6 +312,10 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
         Regression { k, phi, y }
     }
 
+    fn sample_scale(&self) -> [f64; 2] {
+        self.scale.map_or([1.0, 1.0], |s| s.sample)
+    }
+
     fn model_parameters(&self, theta: &PVec<T, O::Np3>, out: &mut [f64])
     where
         DefaultAllocator: ParamAlloc<O::Np3>,
@@ -279,6 +324,7 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
         for (t, v) in th.iter_mut().zip(theta.iter()) {
             *t = v.to_f64();
         }
+        ScaleInfo::unscale(&self.scale, &mut th);
         let m = self.model_of(&th);
         for (o, v) in out.iter_mut().zip(m.iter()) {
             *o = *v;
