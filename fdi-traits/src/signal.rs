@@ -220,4 +220,8 @@ pub struct GuardCounters {
     pub covariance_resets: u64,
     /// Times a trace or eigenvalue bound clipped P.
     pub bound_activations: u64,
+    /// Fixed-point saturations of the detector chain (`fixed` feature; always 0 for f32/f64). An
+    /// estimator leaves it 0; the runner fills it from the thread's counter.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub overflows: u64,
 }

@@ -40,6 +40,8 @@ where
     eps: f64,
     missing: u64,
     needs_cov: bool,
+    /// [u_s, y_s] of the structure's coordinates (the ADC divides by them).
+    scale: [f64; 2],
 }
 
 /// What one sample produced, borrowed from the detector (valid until the next step). φ and θ̂ are
@@ -50,7 +52,7 @@ pub struct StepView<'a> {
     pub k: u64,
     /// True when the sample was missing (NaN input or output): no estimator update.
     pub missing: bool,
-    /// A-priori residual ε(k) (NaN for a missing sample).
+    /// A-priori residual ε(k) in output units (NaN for a missing sample).
     pub eps: f64,
     /// φ(k) used in the update at k.
     pub phi: &'a [f64],
@@ -71,6 +73,7 @@ where
     /// Assembles a detector. The bank may be empty.
     pub fn new(model: M, est: E, tests: Vec<Box<dyn ResidualTest<M::T>>>) -> Self {
         let state = model.init_state();
+        let scale = model.sample_scale();
         let n_model = model.info().model_names.len();
         let needs_cov = tests.iter().any(|t| t.needs_covariance());
         let n = est.theta().len();
@@ -86,6 +89,7 @@ where
             eps: f64::NAN,
             missing: 0,
             needs_cov,
+            scale,
         }
     }
 
@@ -161,8 +165,10 @@ where
             self.missing += 1;
         }
         // A non-finite sample reaches the structure as NaN: it holds every filter state and returns a
-        // NaN target (fdi-delta's NaN policy); the estimator is then skipped.
-        let (uu, yy) = (M::T::lit(u), M::T::lit(y));
+        // NaN target (fdi-delta's NaN policy); the estimator is then skipped. The ADC: scaled
+        // coordinates divide by the typical magnitudes first (in f64), then `lit` rounds to nearest
+        // — for fixed point a checked cast that saturates and counts an overflow out of range.
+        let (uu, yy) = (M::T::lit(u / self.scale[0]), M::T::lit(y / self.scale[1]));
         let reg = self.model.regress(&mut self.state, k, uu, yy);
         let innov = if missing {
             Innovation::missing(k)
@@ -172,7 +178,7 @@ where
         for (o, x) in self.phi64.iter_mut().zip(reg.phi.iter()) {
             *o = x.to_f64();
         }
-        self.eps = innov.error.to_f64();
+        self.eps = innov.error.to_f64() * self.scale[1];
         let theta = self.est.theta();
         let cov = if self.needs_cov {
             Some(self.est.covariance())

@@ -36,6 +36,27 @@ pub enum ScalarName {
     F64,
     /// Single precision.
     F32,
+    /// Fixed point, 15 fractional bits in a 64-bit word ([`fdi_traits::fixed::Q15`]).
+    Q15,
+    /// Fixed point, 31 fractional bits in a 64-bit word ([`fdi_traits::fixed::Q31`]).
+    Q31,
+}
+
+impl ScalarName {
+    /// The name as written in scenario files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            ScalarName::F64 => "f64",
+            ScalarName::F32 => "f32",
+            ScalarName::Q15 => "q15",
+            ScalarName::Q31 => "q31",
+        }
+    }
+
+    /// True for the fixed-point scalars.
+    pub fn is_fixed(self) -> bool {
+        matches!(self, ScalarName::Q15 | ScalarName::Q31)
+    }
 }
 
 /// The operator form of the filters and the estimator, as written in scenario files.
@@ -124,7 +145,9 @@ pub trait RunDetector {
     ) -> Result<(), AppError>;
     /// Physical parameters of θ given as f64 values (e.g. a window mean of θ̂).
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError>;
-    /// The estimator's guard counters.
+    /// The estimator's guard counters, with `overflows` the fixed-point saturations of this
+    /// detector's thread since the detector was built (0 for floating point; see
+    /// [`fdi_traits::fixed`]: a run builds and runs its detector on one thread).
     fn counters(&self) -> GuardCounters;
     /// Samples seen as missing.
     fn missing(&self) -> u64;
@@ -358,6 +381,8 @@ pub fn visit_detector<Ss: StructureList, Es: EstimatorList, D: DetectorVisitor>(
     match c.scalar {
         ScalarName::F64 => with_scalar::<f64, Ss, Es, D>(c, bank, v),
         ScalarName::F32 => with_scalar::<f32, Ss, Es, D>(c, bank, v),
+        ScalarName::Q15 => with_scalar::<fdi_traits::fixed::Q15, Ss, Es, D>(c, bank, v),
+        ScalarName::Q31 => with_scalar::<fdi_traits::fixed::Q31, Ss, Es, D>(c, bank, v),
     }
 }
 
@@ -365,7 +390,46 @@ fn make<Ss: StructureList, Es: EstimatorList>(
     c: &ModelChoice,
     bank: &[BankEntry],
 ) -> Result<Box<dyn RunDetector>, AppError> {
-    visit_detector::<Ss, Es, _>(c, bank, Boxed)
+    let base = fdi_traits::fixed::overflows();
+    let det = visit_detector::<Ss, Es, _>(c, bank, Boxed)?;
+    Ok(Box::new(Counted { det, base }))
+}
+
+/// A detector that adds its thread's fixed-point overflows since `base` to its counters.
+struct Counted {
+    det: Box<dyn RunDetector>,
+    base: u64,
+}
+
+impl RunDetector for Counted {
+    fn run(
+        &mut self,
+        src: &mut dyn Source,
+        steps: u64,
+        observers: &mut [&mut dyn Observer],
+    ) -> Result<(), AppError> {
+        self.det.run(src, steps, observers)
+    }
+    fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError> {
+        self.det.physical_of(theta)
+    }
+    fn counters(&self) -> GuardCounters {
+        let mut c = self.det.counters();
+        c.overflows += fdi_traits::fixed::overflows().wrapping_sub(self.base);
+        c
+    }
+    fn missing(&self) -> u64 {
+        self.det.missing()
+    }
+    fn test_names(&self) -> Vec<String> {
+        self.det.test_names()
+    }
+    fn info(&self) -> StructureInfo {
+        self.det.info()
+    }
+    fn n_params(&self) -> usize {
+        self.det.n_params()
+    }
 }
 
 /// The factory for a model choice, with the structures `Ss` and estimators `Es` registered. Builds

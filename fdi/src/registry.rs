@@ -32,6 +32,7 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use fdi_tests::{Mode, Reference, Threshold};
+use fdi_traits::fixed::{Q15, Q31};
 use fdi_traits::{
     Estimator, FaultSchedule, FdiError, Form, ModelStructure, OperatorForm, PMat, PVec, ParamAlloc,
     PhysicalMap, Plant, Real, ResidualTest,
@@ -350,6 +351,10 @@ pub trait TestSetup: Send + Sync + Debug {
     fn build_f64(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f64>>, FdiError>;
     /// Builds the f32 test.
     fn build_f32(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f32>>, FdiError>;
+    /// Builds the Q15 fixed-point test (the same generic code as f32/f64).
+    fn build_q15(&self, th: Threshold) -> Result<Box<dyn ResidualTest<Q15>>, FdiError>;
+    /// Builds the Q31 fixed-point test.
+    fn build_q31(&self, th: Threshold) -> Result<Box<dyn ResidualTest<Q31>>, FdiError>;
 }
 
 struct TestWith<P: TestPlugin> {
@@ -388,11 +393,18 @@ impl<P: TestPlugin> TestSetup for TestWith<P> {
     fn build_f32(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f32>>, FdiError> {
         P::build::<f32>(&self.cfg, &self.ctx, th)
     }
+    fn build_q15(&self, th: Threshold) -> Result<Box<dyn ResidualTest<Q15>>, FdiError> {
+        P::build::<Q15>(&self.cfg, &self.ctx, th)
+    }
+    fn build_q31(&self, th: Threshold) -> Result<Box<dyn ResidualTest<Q31>>, FdiError> {
+        P::build::<Q31>(&self.cfg, &self.ctx, th)
+    }
 }
 
-/// The detector scalars: f32 and f64. Builds a residual test of a [`TestSetup`] for `Self`.
+/// The detector scalars: f32, f64 and the fixed-point Q15, Q31 ([`fdi_traits::fixed`]). Builds a
+/// residual test of a [`TestSetup`] for `Self`.
 pub trait Scalar: Real {
-    /// `"f32"` or `"f64"`.
+    /// `"f32"`, `"f64"`, `"q15"` or `"q31"`.
     const NAME: &'static str;
     /// Builds `t` for this scalar.
     fn build_test(
@@ -418,6 +430,26 @@ impl Scalar for f32 {
         th: Threshold,
     ) -> Result<Box<dyn ResidualTest<f32>>, FdiError> {
         t.build_f32(th)
+    }
+}
+
+impl Scalar for Q15 {
+    const NAME: &'static str = "q15";
+    fn build_test(
+        t: &dyn TestSetup,
+        th: Threshold,
+    ) -> Result<Box<dyn ResidualTest<Q15>>, FdiError> {
+        t.build_q15(th)
+    }
+}
+
+impl Scalar for Q31 {
+    const NAME: &'static str = "q31";
+    fn build_test(
+        t: &dyn TestSetup,
+        th: Threshold,
+    ) -> Result<Box<dyn ResidualTest<Q31>>, FdiError> {
+        t.build_q31(th)
     }
 }
 

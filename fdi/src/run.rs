@@ -72,10 +72,7 @@ pub fn plugins_used(exp: &Experiment) -> PluginsUsed {
         structure: exp.model.structure.name.to_string(),
         estimator: exp.model.estimator.name.to_string(),
         form: exp.model.form.operator().name().to_string(),
-        scalar: match exp.model.scalar {
-            crate::engine::ScalarName::F64 => "f64".into(),
-            crate::engine::ScalarName::F32 => "f32".into(),
-        },
+        scalar: exp.model.scalar.name().into(),
     }
 }
 

@@ -5,7 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use fdi_delta::structure::{
-    Full3, Full3Config, NoOffset, P0Scaling, SecondOrder, SecondOrderConfig, WithOffset,
+    Full3, Full3Config, NoOffset, P0Scaling, Scaled, SecondOrder, SecondOrderConfig, TimeScale,
+    WithOffset,
 };
 use fdi_traits::{Form, Real};
 
@@ -26,6 +27,34 @@ pub struct SvfTable {
     pub y_scale: f64,
     /// Typical input magnitude u_s for the P(0) scaling (input units).
     pub u_scale: f64,
+    /// Coordinates: physical (`none`), or scaled for fixed point — samples divided by
+    /// y_scale/u_scale, filters in ρ = δ/σ with σ = the filter rate (`rate`) or the nearest power
+    /// of two (`pow2`); fdi-delta's `structure` docs.
+    pub scaling: ScalingName,
+}
+
+/// The `scaling` key of the built-in structures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScalingName {
+    /// Physical coordinates.
+    #[default]
+    None,
+    /// ρ = δ/η (prefilter: δ·tm), samples in units of y_scale, u_scale.
+    Rate,
+    /// ρ = δ/2^k, 2^k the power of two nearest η (and 1/tm).
+    Pow2,
+}
+
+impl ScalingName {
+    fn scaled(self, y_s: f64, u_s: f64) -> Option<Scaled> {
+        let time = match self {
+            ScalingName::None => return None,
+            ScalingName::Rate => TimeScale::Rate,
+            ScalingName::Pow2 => TimeScale::Pow2,
+        };
+        Some(Scaled { time, y_s, u_s })
+    }
 }
 
 impl Default for SvfTable {
@@ -36,6 +65,7 @@ impl Default for SvfTable {
             p0: 1e6,
             y_scale: 1e-5,
             u_scale: 1.0,
+            scaling: ScalingName::None,
         }
     }
 }
@@ -60,21 +90,47 @@ impl SvfTable {
 
     /// Refuses a P(0) diagonal with an entry that is not a finite, normal, positive number of the
     /// detector's scalar (`p0`·1/sᵢ² overflows for p0 = 1e300, underflows to 0 for a huge
-    /// y_scale), blaming the key farthest from its default and listing all three.
+    /// y_scale), blaming the key farthest from its default and listing all three. For fixed point
+    /// an entry must lie in [2¹⁰·LSB, MAX/2¹⁶] (ten significant bits; headroom for P·φ sums).
     fn check_p0<T: Real>(
         &self,
         diag: impl IntoIterator<Item = T>,
         keys: [&'static str; 3],
     ) -> Result<(), AppError> {
         let d: Vec<f64> = diag.into_iter().map(|x| x.to_f64()).collect();
-        // Smallest normal number of the detector's scalar.
-        let lo = if T::NAME == "f32" {
-            f32::MIN_POSITIVE as f64
+        // Smallest normal number of the detector's scalar (fixed point: see above).
+        let fixed = T::NAME.starts_with('q');
+        let (lo, hi) = if T::NAME == "f32" {
+            (f32::MIN_POSITIVE as f64, f64::INFINITY)
+        } else if fixed {
+            let max = T::max_value().map_or(f64::INFINITY, |m| m.to_f64());
+            (1024.0 * T::eps().to_f64(), max / 65536.0)
         } else {
-            f64::MIN_POSITIVE
+            (f64::MIN_POSITIVE, f64::INFINITY)
         };
-        if d.iter().all(|&x| x.is_finite() && x >= lo) {
+        if d.iter().all(|&x| x.is_finite() && x >= lo && x <= hi) {
             return Ok(());
+        }
+        if fixed && self.scaling == ScalingName::None {
+            return Err(AppError::Fdi(fdi_traits::FdiError::InvalidConfig {
+                field: keys[0],
+                reason: format!(
+                    "P(0) = {d:?} does not fit the fixed-point scalar {} (entries must lie in [{lo:e}, {hi:e}]): set `scaling = \"rate\"` or `\"pow2\"` in this structure's table, which runs the chain in scaled coordinates (P(0) = p0·I)",
+                    T::NAME
+                ),
+            }));
+        }
+        if fixed {
+            return Err(AppError::Fdi(fdi_traits::FdiError::InvalidConfig {
+                field: keys[0],
+                reason: format!(
+                    "P(0) = {d:?} (p0 = {}, y_scale = {}, u_scale = {}) does not fit the fixed-point scalar {}: every entry must lie in [{lo:e}, {hi:e}] (ten significant bits, and 16 bits of headroom for the products P·φ and g·gᵀ of the update); in scaled coordinates P(0) is about p0·I, so choose p0 ≤ {hi:e} (1e3 is ample: the prior then weighs as much as a millisecond of data)",
+                    self.p0,
+                    self.y_scale,
+                    self.u_scale,
+                    T::NAME
+                ),
+            }));
         }
         let dflt = SvfTable::default();
         let dist = |v: f64, d: f64| (v / d).ln().abs();
@@ -98,6 +154,10 @@ impl SvfTable {
                 T::NAME
             ),
         }))
+    }
+
+    fn scaled(&self) -> Option<Scaled> {
+        self.scaling.scaled(self.y_scale, self.u_scale)
     }
 
     fn scaling(&self) -> P0Scaling {
@@ -126,6 +186,8 @@ pub struct Paper2Table {
     /// Known time constant Tm of the input prefilter 1/(δ + 1/Tm), s; default: the plant's (`tm`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tm: Option<f64>,
+    /// Coordinates (see [`SvfTable::scaling`]).
+    pub scaling: ScalingName,
 }
 
 impl Default for Paper2Table {
@@ -138,6 +200,7 @@ impl Default for Paper2Table {
             y_scale: s.y_scale,
             u_scale: s.u_scale,
             tm: None,
+            scaling: s.scaling,
         }
     }
 }
@@ -150,6 +213,7 @@ impl Paper2Table {
             p0: self.p0,
             y_scale: self.y_scale,
             u_scale: self.u_scale,
+            scaling: self.scaling,
         }
     }
 }
@@ -214,7 +278,10 @@ impl StructurePlugin for Paper2Structure {
             tm: Some(tm),
         };
         with_offset!(c.offset, O => {
-            let model = SecondOrder::<T, F, O>::new(cfg)?;
+            let mut model = SecondOrder::<T, F, O>::new(cfg)?;
+            if let Some(sc) = c.svf().scaled() {
+                model = model.scaled(sc)?;
+            }
             let p0 = model.p0_diagonal(&c.svf().scaling())?;
             c.svf().check_p0(p0.iter().copied(), [
                 "structure.paper2.p0",
@@ -253,7 +320,10 @@ impl StructurePlugin for SecondOrderStructure {
             tm: None,
         };
         with_offset!(c.offset, O => {
-            let model = SecondOrder::<T, F, O>::new(cfg)?;
+            let mut model = SecondOrder::<T, F, O>::new(cfg)?;
+            if let Some(sc) = c.scaled() {
+                model = model.scaled(sc)?;
+            }
             let p0 = model.p0_diagonal(&c.scaling())?;
             c.check_p0(p0.iter().copied(), [
                 "structure.second_order.p0",
@@ -292,7 +362,10 @@ impl StructurePlugin for Full3Structure {
             dt: ctx.dt,
         };
         with_offset!(c.offset, O => {
-            let model = Full3::<T, F, O>::new(cfg)?;
+            let mut model = Full3::<T, F, O>::new(cfg)?;
+            if let Some(sc) = c.scaled() {
+                model = model.scaled(sc)?;
+            }
             let p0 = model.p0_diagonal(&c.scaling())?;
             c.check_p0(p0.iter().copied(), [
                 "structure.full3.p0",

@@ -19,7 +19,7 @@ use fdi_tests::metrics::RunOutcome;
 use fdi_traits::{Bounds, GuardCounters};
 
 /// Version of the `summary.json` layout of a run (2: plug-in registry, typed).
-pub const RUN_SCHEMA_VERSION: u32 = 2;
+pub const RUN_SCHEMA_VERSION: u32 = 3;
 
 /// The paper's reported relative change of a1 and b0 (= 1 − 1/1.9).
 pub const PAPER_RELATIVE_CHANGE: f64 = 0.47;
@@ -246,6 +246,8 @@ pub struct Counters {
     pub covariance_resets: u64,
     /// Bound activations.
     pub bound_activations: u64,
+    /// Fixed-point saturations in the detector chain (0 for floating point).
+    pub overflows: u64,
 }
 
 impl From<GuardCounters> for Counters {
@@ -257,6 +259,7 @@ impl From<GuardCounters> for Counters {
             pd_repairs: c.pd_repairs,
             covariance_resets: c.covariance_resets,
             bound_activations: c.bound_activations,
+            overflows: c.overflows,
         }
     }
 }
