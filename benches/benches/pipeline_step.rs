@@ -53,10 +53,12 @@ impl DetectorVisitor for Bench<'_, '_> {
     {
         if self.split {
             let (model, st, est) = det.parts_mut();
+            // the ADC boundary as `Detector::step` does it (scaled coordinates divide first)
+            let [su, sy] = model.sample_scale();
             let lit = <M::T as Real>::lit;
             for k in 0..WARM {
                 let i = k as usize;
-                let reg = model.regress(st, k, lit(self.u[i]), lit(self.y[i]));
+                let reg = model.regress(st, k, lit(self.u[i] / su), lit(self.y[i] / sy));
                 est.update(&reg)?;
             }
             let (u, y) = (self.u, self.y);
@@ -66,7 +68,12 @@ impl DetectorVisitor for Bench<'_, '_> {
                     let mut acc = 0.0;
                     for _ in 0..BATCH {
                         let i = WARM as usize + (k - WARM) as usize % CYCLE;
-                        let reg = model.regress(st, k, lit(black_box(u[i])), lit(black_box(y[i])));
+                        let reg = model.regress(
+                            st,
+                            k,
+                            lit(black_box(u[i]) / su),
+                            lit(black_box(y[i]) / sy),
+                        );
                         acc += est.update(&reg).expect("fault-free record").error.to_f64();
                         k += 1;
                     }

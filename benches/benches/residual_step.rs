@@ -1,4 +1,4 @@
-//! Per-sample cost of every residual test: `residual_step/<test>/<scalar>`.
+//! Per-sample cost of every residual test: `residual_step/<test>/<scalar>` (f64, f32, q31, q15).
 //!
 //! Each test is built with a known reference (no warm-up), run once over the whole input so its
 //! window is full, then timed one `update` per iteration on a precomputed cycle of 4096 N(0, σ²)
@@ -15,13 +15,14 @@ use fdi::residual::{
     PageHinkleyConfig, ParamReference, ParameterChange, ParameterChangeConfig, Reference,
     StudentConfig, TestSpec,
 };
+use fdi::traits::fixed::{Q15, Q31};
 use fdi::traits::{Bounds, Decision, Innovation, Observation, Real, ResidualTest};
 
 const N: usize = 4096;
 const SIGMA: f64 = 1e-6;
 
 /// Deterministic N(0, σ²) draws (xorshift64* + Box–Muller): no RNG dependency in the bench crate.
-fn residuals() -> Vec<f64> {
+fn residuals(sigma: f64) -> Vec<f64> {
     let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
     let mut uniform = move || {
         s ^= s >> 12;
@@ -32,16 +33,13 @@ fn residuals() -> Vec<f64> {
     (0..N)
         .map(|_| {
             let (u1, u2) = (uniform(), uniform());
-            SIGMA * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+            sigma * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
         })
         .collect()
 }
 
-fn specs() -> Vec<TestSpec> {
-    let reference = Reference::Known {
-        mean: 0.0,
-        sigma: SIGMA,
-    };
+fn specs(sigma: f64) -> Vec<TestSpec> {
+    let reference = Reference::Known { mean: 0.0, sigma };
     vec![
         TestSpec::ChiSquare(ChiSquareConfig {
             reference,
@@ -90,9 +88,12 @@ fn consume(d: Decision) {
 /// Times each test as the application holds it: a boxed bank entry from `TestSpec::build` (one
 /// dynamic call per update, as in a `Vec<Box<dyn ResidualTest<T>>>` bank).
 fn bench_scalar<T: Real>(c: &mut Criterion) {
-    let data: Vec<T> = residuals().into_iter().map(T::lit).collect();
+    // Fixed point sees the residual in scaled coordinates, ε/y_s: σ = 0.1 for the MLV's 1e-6 m
+    // noise and y_s = 1e-5 m (docs/numerics.md, "Fixed point"); floating point the physical 1e-6.
+    let sigma = if T::NAME.starts_with('q') { 0.1 } else { SIGMA };
+    let data: Vec<T> = residuals(sigma).into_iter().map(T::lit).collect();
     let mut group = c.benchmark_group("residual_step");
-    for spec in specs() {
+    for spec in specs(sigma) {
         let mut t = spec.build::<T>().expect("valid bench config");
         for (k, &e) in data.iter().enumerate() {
             t.update(&Observation::of_residual(k as u64, e));
@@ -107,7 +108,7 @@ fn bench_scalar<T: Real>(c: &mut Criterion) {
         });
     }
     // Baseline: a memoryless |ε| limit, i.e. the harness, the observation and the decision alone.
-    struct Limit;
+    struct Limit(f64);
     impl<T: Real> ResidualTest<T> for Limit {
         fn name(&self) -> &str {
             "baseline"
@@ -118,11 +119,11 @@ fn bench_scalar<T: Real>(c: &mut Criterion) {
             if !e.is_finite() {
                 return Decision::Invalid;
             }
-            Decision::classify(e.to_f64().abs(), Bounds::upper(3e-6))
+            Decision::classify(e.to_f64().abs(), Bounds::upper(3.0 * self.0))
         }
         fn reset(&mut self) {}
     }
-    let mut t: Box<dyn ResidualTest<T>> = Box::new(Limit);
+    let mut t: Box<dyn ResidualTest<T>> = Box::new(Limit(sigma));
     let mut i = 0usize;
     group.bench_function(format!("baseline/{}", T::NAME), |b| {
         b.iter(|| {
@@ -137,14 +138,14 @@ fn bench_scalar<T: Real>(c: &mut Criterion) {
         n_params: 3,
         reference: ParamReference::Known {
             theta: vec![0.0; 3],
-            sigma: SIGMA,
+            sigma,
         },
         ..Default::default()
     })
     .unwrap();
     let p: Vec<T> = [4.0, 1.0, 0.0, 1.0, 3.0, 0.5, 0.0, 0.5, 2.0]
         .iter()
-        .map(|&v| T::lit(v * 1e-12))
+        .map(|&v| T::lit(v * sigma * sigma))
         .collect();
     let thetas: Vec<[T; 3]> = data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let m = thetas.len();
@@ -167,6 +168,8 @@ fn bench_scalar<T: Real>(c: &mut Criterion) {
 fn benches(c: &mut Criterion) {
     bench_scalar::<f64>(c);
     bench_scalar::<f32>(c);
+    bench_scalar::<Q31>(c);
+    bench_scalar::<Q15>(c);
 }
 
 criterion_group!(residual, benches);

@@ -4,7 +4,7 @@
 //!   configuration from `shift_equivalent`);
 //! * variant: `symmetric` (default update), `naive` (textbook K·gᵀ), `ud` (Bierman U-D), all with
 //!   exponential forgetting (SPEC 7: λ = 5 s⁻¹ at dt = 0.1 ms); at n = 3 also a few modifiers;
-//! * scalar: `f32` | `f64`;
+//! * scalar: `f32` | `f64`, and the fixed-point `q31` | `q15` at n = 3 and 10 (`Const`);
 //! * n: `2, 3, 4, 8, 10` (`Const<N>`, stack, no allocation) and `dyn8, dyn10, dyn32, dyn50, dyn128`
 //!   (`Dyn`).
 //!
@@ -26,6 +26,7 @@ use fdi::estimators::{
     Chain, ConstantTrace, DeltaRls, DeltaUdRls, Directional, ExpForgetting, RandomWalk, RlsConfig,
     ShiftRls, ShiftUdRls, TraceBounds, UpdateForm, shift_equivalent,
 };
+use fdi::traits::fixed::{Q15, Q31};
 use fdi::traits::{Estimator, PMat, PVec, ParamAlloc, Real, Regression};
 use nalgebra::{Const, DefaultAllocator, Dim, Dyn, U1};
 
@@ -265,6 +266,13 @@ fn for_scalars(g: &mut BenchmarkGroup<'_, WallTime>) {
     }
     one::<f64>(g);
     one::<f32>(g);
+    // Fixed point: the paper's size and n = 10, Const only (the inputs are O(1), P(0) ≈ 1e4 fits).
+    fn fixed<T: Real>(g: &mut BenchmarkGroup<'_, WallTime>) {
+        sizes::<T, _>(g, Const::<3>, "3");
+        sizes::<T, _>(g, Const::<10>, "10");
+    }
+    fixed::<Q31>(g);
+    fixed::<Q15>(g);
 }
 
 fn config() -> Criterion {

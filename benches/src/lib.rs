@@ -47,8 +47,14 @@ pub const CYCLE: usize = 1 << 16;
 /// The three operator forms, in bench-id order.
 pub const FORMS: [FormName; 3] = [FormName::Delta, FormName::Shift, FormName::Direct];
 
-/// The two word lengths, in bench-id order.
-pub const SCALARS: [ScalarName; 2] = [ScalarName::F64, ScalarName::F32];
+/// The word lengths, in bench-id order: f64, f32 and the fixed-point Q31, Q15 (`fdi_traits::fixed`;
+/// their scenarios run in scaled coordinates, see [`scenario`]).
+pub const SCALARS: [ScalarName; 4] = [
+    ScalarName::F64,
+    ScalarName::F32,
+    ScalarName::Q31,
+    ScalarName::Q15,
+];
 
 /// `delta` | `shift` | `direct` (bench ids, as in scenario files).
 pub fn form_name(f: FormName) -> &'static str {
@@ -59,20 +65,24 @@ pub fn form_name(f: FormName) -> &'static str {
     }
 }
 
-/// `f64` | `f32`.
+/// `f64` | `f32` | `q31` | `q15`.
 pub fn scalar_name(s: ScalarName) -> &'static str {
-    match s {
-        ScalarName::F64 => "f64",
-        ScalarName::F32 => "f32",
-    }
+    s.name()
 }
 
 /// The reference scenario (SPEC 7: `paper` plant, dt = 0.1 ms, `paper2`, η = 300, λ = 5 s⁻¹,
 /// χ²/Fisher/Student windows of 100 samples, reference window [0.5, 1.0) s) with the given form and
-/// scalar.
+/// scalar. A fixed-point scalar runs in the scaled coordinates it needs
+/// (`structure.paper2.scaling = "rate"`, `p0 = 1e3`, docs/numerics.md "Fixed point").
 pub fn scenario(form: FormName, scalar: ScalarName) -> Experiment {
     let mut sc = Scenario::default_scenario();
     let name = |s: &str| toml::Value::String(s.to_string());
+    if scalar.is_fixed() {
+        sc.set("structure.paper2.scaling", name("rate"))
+            .expect("a table");
+        sc.set("structure.paper2.p0", toml::Value::Float(1e3))
+            .expect("a table");
+    }
     sc.set("estimator.form", name(form_name(form)))
         .expect("a table");
     sc.set("estimator.scalar", name(scalar_name(scalar)))

@@ -83,6 +83,8 @@ extern crate alloc;
 
 mod dd;
 pub mod discretize;
+#[cfg(feature = "fixed")]
+pub mod fixed_point;
 pub mod poly;
 pub mod sensitivity;
 pub mod ss;

@@ -368,7 +368,11 @@ mod tests {
             }
             // the two realisations round differently: a few hundred eps (direct form: its
             // difference quotients amplify rounding by 1/(η·dt)² ≈ 1e3, docs/numerics.md §3.2)
-            let tol = if F::KIND == OperatorForm::DirectForm { 1e-9 } else { 1e-12 };
+            let tol = if F::KIND == OperatorForm::DirectForm {
+                1e-9
+            } else {
+                1e-12
+            };
             assert!(worst < tol, "{:?}: {worst}", F::KIND);
         }
         check::<Delta>();
@@ -379,7 +383,10 @@ mod tests {
         assert_eq!(g.coefficients(), [600.0, 90_000.0]);
         assert!(matches!(
             Svf::<f64, Delta, 2>::with_time_scale(300.0, 1e-4, 0.0),
-            Err(FdiError::InvalidConfig { field: "time_scale", .. })
+            Err(FdiError::InvalidConfig {
+                field: "time_scale",
+                ..
+            })
         ));
     }
 

@@ -116,6 +116,8 @@ mod any;
 pub mod batch;
 mod config;
 mod equivalence;
+#[cfg(feature = "fixed")]
+pub mod fixed_point;
 mod form;
 mod guard;
 mod linalg;

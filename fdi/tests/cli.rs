@@ -613,7 +613,8 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
     }
     assert!(sm["points"][0]["estimates"]["before"]["a1"]["mean"].is_number());
     assert!(sm["points"][0]["estimates"]["after"]["R"]["std"].is_number());
-    assert_eq!(sm["schema_version"], 3);
+    assert_eq!(sm["schema_version"], 4);
+    assert_eq!(sm["points"][0]["overflows"], 0);
 }
 
 #[test]

@@ -110,6 +110,7 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
             model_after: vec![],
             physical_before: vec![],
             physical_after: vec![],
+            overflows: 0,
         });
     }
     let refs: Vec<&RunRow> = rows.iter().collect();

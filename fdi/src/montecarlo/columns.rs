@@ -86,6 +86,10 @@ pub struct PointColumns {
     pub fault_runs: u64,
     /// Null runs at this point.
     pub null_runs: u64,
+    /// Fixed-point saturations, summed over the point's fault and null runs.
+    pub overflows: u64,
+    /// Runs (fault and null) with at least one saturation.
+    pub runs_with_overflows: u64,
 }
 
 impl PointColumns {
@@ -99,6 +103,8 @@ impl PointColumns {
             physical_after: cols(layout.physical.len()),
             fault_runs: 0,
             null_runs: 0,
+            overflows: 0,
+            runs_with_overflows: 0,
         }
     }
 }
@@ -161,6 +167,10 @@ impl Columns {
                 r.run, r.point
             ))
         })?;
+        if r.kind != RunKind::Calibration {
+            p.overflows = p.overflows.saturating_add(r.overflows);
+            p.runs_with_overflows += u64::from(r.overflows > 0);
+        }
         match r.kind {
             RunKind::Fault => {
                 p.fault_runs += 1;

@@ -306,6 +306,7 @@ fn simulate_point(
                     model_after: model(1),
                     physical_before: phys(0),
                     physical_after: phys(1),
+                    overflows: det.counters().overflows,
                 })
             };
             go().map_err(|e| exp.blame_numerics(e).in_run(i, kind, exp.seed))

@@ -66,6 +66,8 @@ pub struct RunRow {
     pub physical_before: Vec<f64>,
     /// Physical parameters after.
     pub physical_after: Vec<f64>,
+    /// Fixed-point saturations in the run's detector chain (0 for floating point); the last column.
+    pub overflows: u64,
 }
 
 impl RunRow {
@@ -117,11 +119,12 @@ impl Layout {
                 h.push(format!("{p}_{w}"));
             }
         }
+        h.push("overflows".into());
         h
     }
 
     fn width(&self) -> usize {
-        3 + self.keys.len() + 6 * self.tests.len() + 2 * self.model.len() + 3 * self.physical.len()
+        4 + self.keys.len() + 6 * self.tests.len() + 2 * self.model.len() + 3 * self.physical.len()
     }
 }
 
@@ -183,6 +186,7 @@ impl<'a, W: Write> RowWriter<'a, W> {
         for v in r.physical_ratio() {
             rec.push(float(v));
         }
+        rec.push(r.overflows.to_string());
         self.w.write_record(&*rec)
     }
 
@@ -329,6 +333,7 @@ fn parse_row(
     let model_after = take(nm)?;
     let physical_before = take(np)?;
     let physical_after = take(np)?;
+    let overflows = int(i + np)?; // after the np ratio columns
     Ok(RunRow {
         point,
         run,
@@ -338,6 +343,7 @@ fn parse_row(
         model_after,
         physical_before,
         physical_after,
+        overflows,
     })
 }
 
@@ -380,6 +386,7 @@ mod tests {
             model_after: vec![1e-300],
             physical_before: vec![f64::NAN],
             physical_after: vec![6.5],
+            overflows: 12,
         };
         let bytes = write_csv(
             Vec::new(),

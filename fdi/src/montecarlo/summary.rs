@@ -18,7 +18,7 @@ use crate::report::{Num, Region};
 use crate::scenario::{CalibrationTarget, ScenarioFile};
 
 /// Version of the `summary.json` layout of a study (3: AUC, delay intervals, calibration check).
-pub const STUDY_SCHEMA_VERSION: u32 = 3;
+pub const STUDY_SCHEMA_VERSION: u32 = 4;
 
 /// The calibration check warns when the false-alarm rate a calibrated threshold achieves has a
 /// larger relative standard deviation than this.
@@ -193,6 +193,10 @@ pub struct PointSummary {
     pub estimates: Estimates,
     /// The calibrated region of each test at this point.
     pub thresholds: BTreeMap<String, Option<Region>>,
+    /// Fixed-point saturations, summed over the point's fault and null runs (0 for floating point).
+    pub overflows: u64,
+    /// Runs with at least one saturation.
+    pub runs_with_overflows: u64,
 }
 
 /// `summary.json` of a study.
@@ -448,6 +452,8 @@ fn point_summary(
             physical_ratio: ratio,
         },
         thresholds: meta.thresholds.get(p).cloned().unwrap_or_default(),
+        overflows: c.overflows,
+        runs_with_overflows: c.runs_with_overflows,
     })
 }
 
