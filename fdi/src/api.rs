@@ -666,6 +666,8 @@ pub fn study_table(study: &Study) -> Table {
             ));
         }
     }
+    c.push(Column::Int(rows.iter().map(|r| r.overflows).collect()));
+    debug_assert_eq!(t.names.len(), t.columns.len(), "runs.csv header vs columns");
     t
 }
 

@@ -212,3 +212,32 @@ fn fixed_point_needs_scaled_coordinates_and_a_fitting_p0() {
         assert!(!out.join("summary.json").exists());
     }
 }
+
+/// The Python binding's study table (`fdi::api::study_table`) has runs.csv's columns, the new
+/// `overflows` last, for a fixed-point study too.
+#[test]
+fn study_table_carries_the_overflow_column() {
+    use fdi::api::{Column, study_table};
+    use fdi::experiment::{Experiment, Overrides};
+    use fdi::montecarlo::{StudyOptions, simulate};
+    use fdi::progress::Progress;
+    use fdi::scenario::Scenario;
+    let text = body("q31", "rate", "").replace("duration = 3.0", "duration = 1.6");
+    let reg = fdi::plugins::builtin();
+    let sc = Scenario::from_toml(&text, "test").unwrap();
+    let exp = Experiment::resolve(&reg, &sc, Overrides::default()).unwrap();
+    let opts = StudyOptions {
+        runs: 2,
+        threads: Some(1),
+        shard: (0, 1),
+        progress: Progress::new(true),
+    };
+    let study = simulate(&reg, &exp, &opts).unwrap();
+    let t = study_table(&study);
+    assert_eq!(t.names.len(), t.columns.len());
+    assert_eq!(t.names.last().map(String::as_str), Some("overflows"));
+    match t.columns.last() {
+        Some(Column::Int(v)) => assert_eq!(v, &vec![0; 4]),
+        other => panic!("{other:?}"),
+    }
+}
