@@ -408,7 +408,22 @@ impl RunDetector for Counted {
         steps: u64,
         observers: &mut [&mut dyn Observer],
     ) -> Result<(), AppError> {
-        self.det.run(src, steps, observers)
+        let r = self.det.run(src, steps, observers);
+        let n = fdi_traits::fixed::overflows().wrapping_sub(self.base);
+        match r {
+            // A numerical failure after saturations: say so (the saturations are the likely cause).
+            Err(AppError::Fdi(
+                e @ (FdiError::NonFinite { .. }
+                | FdiError::Diverged { .. }
+                | FdiError::NotPositiveDefinite { .. }),
+            )) if n > 0 => Err(AppError::NumericalInput {
+                source: e,
+                hint: format!(
+                    "{n} fixed-point saturations preceded it in this run: a value in the scaled coordinates exceeded the word's range (docs/numerics.md, \"Fixed point\"); check the structure's p0, y_scale and u_scale against the signals"
+                ),
+            }),
+            r => r,
+        }
     }
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError> {
         self.det.physical_of(theta)

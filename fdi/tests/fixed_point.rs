@@ -157,15 +157,17 @@ fn q31_montecarlo_matches_f64_run_for_run() {
     }
 }
 
+/// A wrong scale makes the chain saturate: u_scale = 1e-10 V puts ũ at ~1e10, beyond Q31's
+/// ±4.3e9 at the ADC, and the products after it saturate too. P then loses positive definiteness;
+/// the run stops with exit 2 and the message counts the saturations that preceded the failure
+/// (P(0) itself is p0·I whatever u_scale is, so the P(0) check cannot catch this).
 #[test]
-fn overflows_are_counted_and_reported() {
-    // y_scale 1e-9 for a 1e-5 m output: samples of ~1e4 in scaled units, g·gᵀ of ~1e14 in the
-    // covariance update — far beyond Q31's ±4.3e9, so the saturations must show in the summary.
+fn saturations_are_counted_and_named_when_the_chain_fails() {
     let d = tempfile::tempdir().unwrap();
     let s = scenario(
         d.path(),
         "o.toml",
-        &body("q31", "rate", "y_scale = 1e-9\n").replace("duration = 3.0", "duration = 1.6"),
+        &body("q31", "rate", "u_scale = 1e-10\n").replace("duration = 3.0", "duration = 1.6"),
     );
     let out = d.path().join("o");
     let o = fdi(&[
@@ -175,15 +177,17 @@ fn overflows_are_counted_and_reported() {
         out.to_str().unwrap(),
         "--quiet",
     ]);
-    if o.status.success() {
-        let q = json(&out.join("summary.json"));
-        let n = q["estimator_counters"]["overflows"].as_u64().unwrap();
-        assert!(n > 0, "no overflow counted: {}", q["estimator_counters"]);
-    } else {
-        // A saturated P may lose positive definiteness: then the run stops with the guard's error.
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("positive definite"), "{err}");
-    }
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("positive definite"), "{err}");
+    let n: u64 = err
+        .split(" fixed-point saturations preceded it")
+        .next()
+        .and_then(|h| h.rsplit(' ').next())
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("no saturation count in: {err}"));
+    assert!(n > 0, "{err}");
+    assert!(!out.join("summary.json").exists());
 }
 
 #[test]
