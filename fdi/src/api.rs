@@ -666,6 +666,20 @@ pub fn study_table(study: &Study) -> Table {
             ));
         }
     }
+    // The residual-diagnostics flags (runs.csv: 1, 0, empty) as 1.0, 0.0, NaN.
+    for j in 0..crate::montecarlo::DiagnosticFlags::COLUMNS.len() {
+        c.push(Column::Float(
+            rows.iter()
+                .map(|r| match r.diagnostics.values()[j] {
+                    Some(true) => 1.0,
+                    Some(false) => 0.0,
+                    None => f64::NAN,
+                })
+                .collect(),
+        ));
+    }
+    c.push(Column::Int(rows.iter().map(|r| r.overflows).collect()));
+    debug_assert_eq!(t.names.len(), t.columns.len(), "runs.csv header vs columns");
     t
 }
 

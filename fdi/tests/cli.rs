@@ -620,6 +620,7 @@ fn montecarlo_is_identical_for_any_thread_count_and_sharding() {
     for k in ["not_white", "not_gaussian", "non_constant_variance", "any"] {
         assert_eq!(d[k]["runs"], 6, "{k}: {d}");
     }
+    assert_eq!(sm["points"][0]["overflows"], 0);
 }
 
 #[test]

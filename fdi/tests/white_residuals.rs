@@ -119,6 +119,7 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
             physical_before: vec![],
             physical_after: vec![],
             diagnostics: DiagnosticFlags::of(d),
+            overflows: 0,
         });
     }
     // The residual diagnostics pass on these white residuals: any flag in at most 5 % of the runs

@@ -89,6 +89,10 @@ pub struct PointColumns {
     /// Null runs: per assumption (white, Gaussian, constant variance) the (flagged, diagnosed)
     /// counts of the residual diagnostics, then (any flagged, all three diagnosed).
     pub diagnostics: [(u64, u64); 4],
+    /// Fixed-point saturations, summed over the point's fault and null runs.
+    pub overflows: u64,
+    /// Runs (fault and null) with at least one saturation.
+    pub runs_with_overflows: u64,
 }
 
 impl PointColumns {
@@ -103,6 +107,8 @@ impl PointColumns {
             fault_runs: 0,
             null_runs: 0,
             diagnostics: [(0, 0); 4],
+            overflows: 0,
+            runs_with_overflows: 0,
         }
     }
 }
@@ -165,6 +171,10 @@ impl Columns {
                 r.run, r.point
             ))
         })?;
+        if r.kind != RunKind::Calibration {
+            p.overflows = p.overflows.saturating_add(r.overflows);
+            p.runs_with_overflows += u64::from(r.overflows > 0);
+        }
         match r.kind {
             RunKind::Fault => {
                 p.fault_runs += 1;

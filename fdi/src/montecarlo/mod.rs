@@ -328,6 +328,7 @@ fn simulate_point(
                     physical_before: phys(0),
                     physical_after: phys(1),
                     diagnostics,
+                    overflows: det.counters().overflows,
                 })
             };
             go().map_err(|e| exp.blame_numerics(e).in_run(i, kind, exp.seed))

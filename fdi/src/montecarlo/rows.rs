@@ -69,6 +69,8 @@ pub struct RunRow {
     /// Null runs: which assumptions of the residual tests the residual diagnostics found to hold
     /// on the monitored part (the residual the tests see: whitened when `[tests.whiten]` is on).
     pub diagnostics: DiagnosticFlags,
+    /// Fixed-point saturations in the run's detector chain (0 for floating point); the last column.
+    pub overflows: u64,
 }
 
 /// Per assumption: `Some(true)` holds, `Some(false)` flagged by its check, `None` not diagnosed
@@ -153,11 +155,12 @@ impl Layout {
             }
         }
         h.extend(DiagnosticFlags::COLUMNS.map(String::from));
+        h.push("overflows".into());
         h
     }
 
     fn width(&self) -> usize {
-        3 + self.keys.len()
+        4 + self.keys.len()
             + 6 * self.tests.len()
             + 2 * self.model.len()
             + 3 * self.physical.len()
@@ -230,6 +233,7 @@ impl<'a, W: Write> RowWriter<'a, W> {
                 None => String::new(),
             });
         }
+        rec.push(r.overflows.to_string());
         self.w.write_record(&*rec)
     }
 
@@ -394,6 +398,7 @@ fn parse_row(
         gaussian: flag(1)?,
         constant_variance: flag(2)?,
     };
+    let overflows = int(i + DiagnosticFlags::COLUMNS.len())?; // after the diagnostics columns
     Ok(RunRow {
         point,
         run,
@@ -404,6 +409,7 @@ fn parse_row(
         physical_before,
         physical_after,
         diagnostics,
+        overflows,
     })
 }
 
@@ -451,6 +457,7 @@ mod tests {
                 gaussian: Some(true),
                 constant_variance: None,
             },
+            overflows: 12,
         };
         let bytes = write_csv(
             Vec::new(),

@@ -18,7 +18,7 @@ use crate::report::{Num, Region};
 use crate::scenario::{CalibrationTarget, ScenarioFile};
 
 /// Version of the `summary.json` layout of a study (3: AUC, delay intervals, calibration check;
-/// 4: residual diagnostics of the null runs).
+/// 4: residual diagnostics of the null runs, fixed-point overflows).
 pub const STUDY_SCHEMA_VERSION: u32 = 4;
 
 /// The calibration check warns when the false-alarm rate a calibrated threshold achieves has a
@@ -197,6 +197,10 @@ pub struct PointSummary {
     /// The residual diagnostics of the null runs (`None`: no null run could be diagnosed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub residual_diagnostics: Option<DiagnosticsStudy>,
+    /// Fixed-point saturations, summed over the point's fault and null runs (0 for floating point).
+    pub overflows: u64,
+    /// Runs with at least one saturation.
+    pub runs_with_overflows: u64,
 }
 
 /// Fraction of one check's flags over the diagnosed null runs.
@@ -518,6 +522,8 @@ fn point_summary(
         },
         thresholds: meta.thresholds.get(p).cloned().unwrap_or_default(),
         residual_diagnostics: diagnostics_study(meta, c)?,
+        overflows: c.overflows,
+        runs_with_overflows: c.runs_with_overflows,
     })
 }
 

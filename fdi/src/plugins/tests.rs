@@ -12,6 +12,7 @@ use fdi_tests::{
     ParameterChange, ParameterChangeConfig, Reference, ScaleConfig, Scaled, Student, StudentConfig,
     Threshold, WhitenConfig, Whitened,
 };
+use fdi_traits::fixed::{Q15, Q31};
 use fdi_traits::{FdiError, Real, ResidualTest};
 
 use crate::registry::{ConfigIssue, TestContext, TestPlugin, TestSetup};
@@ -802,6 +803,12 @@ impl TestSetup for Conditioned {
     }
     fn build_f32(&self, th: Threshold) -> Result<Box<dyn ResidualTest<f32>>, FdiError> {
         self.wrap(self.inner.build_f32(th)?)
+    }
+    fn build_q15(&self, th: Threshold) -> Result<Box<dyn ResidualTest<Q15>>, FdiError> {
+        self.wrap(self.inner.build_q15(th)?)
+    }
+    fn build_q31(&self, th: Threshold) -> Result<Box<dyn ResidualTest<Q31>>, FdiError> {
+        self.wrap(self.inner.build_q31(th)?)
     }
 }
 
