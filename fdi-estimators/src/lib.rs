@@ -115,9 +115,11 @@ mod any;
 #[cfg(feature = "std")]
 pub mod batch;
 mod config;
+mod els;
 mod equivalence;
 mod form;
 mod guard;
+mod iv;
 mod linalg;
 pub mod modifier;
 pub mod modifiers;
@@ -126,8 +128,10 @@ mod ud;
 
 pub use any::{AnyModifier, AnyRls, AnyShiftEquivalent, DeltaAnyRls, ShiftAnyRls};
 pub use config::{PdPolicy, RlsConfig, UpdateForm, scaled_p0};
+pub use els::{Els, ElsConfig, MAX_NOISE_ORDER};
 pub use equivalence::{ShiftEquivalent, shift_equivalent};
 pub use form::{RlsForm, form_name};
+pub use iv::{Iv, IvConfig, MAX_FILTERS};
 pub use modifier::{
     Activity, Chain, CovarianceModifier, Gain, ModifyCtx, NoModification, Scaling, Setup,
 };

@@ -75,4 +75,25 @@ pub trait Estimator: Clone + Send {
     fn counters(&self) -> GuardCounters {
         GuardCounters::default()
     }
+    /// Whether this estimator needs the excitation w(k) that drove the experiment (instrumental
+    /// variables built from a known excitation). Default: no. A detector whose estimator returns
+    /// true calls [`Estimator::update_with_excitation`] instead of [`Estimator::update`] and refuses
+    /// a source without an excitation.
+    fn uses_excitation(&self) -> bool {
+        false
+    }
+    /// One update with the regression of sample k and the excitation w(k) (the signal added to the
+    /// input by the experimenter: known in simulation, or a recorded column). Default: `update(reg)`,
+    /// ignoring w.
+    fn update_with_excitation(
+        &mut self,
+        reg: &Regression<Self::T, Self::Np>,
+        w: Self::T,
+    ) -> Result<Innovation<Self::T>, FdiError>
+    where
+        DefaultAllocator: ParamAlloc<Self::Np>,
+    {
+        let _ = w;
+        self.update(reg)
+    }
 }

@@ -40,6 +40,7 @@ where
     eps: f64,
     missing: u64,
     needs_cov: bool,
+    uses_excitation: bool,
 }
 
 /// What one sample produced, borrowed from the detector (valid until the next step). φ and θ̂ are
@@ -73,6 +74,7 @@ where
         let state = model.init_state();
         let n_model = model.info().model_names.len();
         let needs_cov = tests.iter().any(|t| t.needs_covariance());
+        let uses_excitation = est.uses_excitation();
         let n = est.theta().len();
         Detector {
             decisions: vec![Decision::Warmup; tests.len()],
@@ -86,6 +88,7 @@ where
             eps: f64::NAN,
             missing: 0,
             needs_cov,
+            uses_excitation,
         }
     }
 
@@ -156,6 +159,19 @@ where
     /// dropout) holds the filters for that sample, skips the estimator update and gives every test an
     /// invalid observation (its state does not change); it is counted.
     pub fn step(&mut self, k: u64, u: f64, y: f64) -> Result<StepView<'_>, FdiError> {
+        self.step_excited(k, u, y, f64::NAN)
+    }
+
+    /// [`Detector::step`] with the excitation w(k) of the sample (NaN: unknown). Only an estimator
+    /// that [uses the excitation](Estimator::uses_excitation) reads it (through
+    /// [`Estimator::update_with_excitation`]); for it an unknown w is an error naming the sample.
+    pub fn step_excited(
+        &mut self,
+        k: u64,
+        u: f64,
+        y: f64,
+        w: f64,
+    ) -> Result<StepView<'_>, FdiError> {
         let missing = !(u.is_finite() && y.is_finite());
         if missing {
             self.missing += 1;
@@ -166,6 +182,16 @@ where
         let reg = self.model.regress(&mut self.state, k, uu, yy);
         let innov = if missing {
             Innovation::missing(k)
+        } else if self.uses_excitation {
+            if !w.is_finite() {
+                return Err(FdiError::Unsupported {
+                    what: "excitation",
+                    reason: format!(
+                        "the estimator builds its instruments from the excitation w(k), which is unknown at sample {k} (recorded data without an excitation column, or a non-finite value); use an estimator that does not need it"
+                    ),
+                });
+            }
+            self.est.update_with_excitation(&reg, M::T::lit(w))?
         } else {
             self.est.update(&reg)?
         };
@@ -242,7 +268,7 @@ where
 {
     for k in 0..steps {
         let s = src.next(k)?;
-        let v = det.step(k, s.u, s.y)?;
+        let v = det.step_excited(k, s.u, s.y, s.w)?;
         for o in observers.iter_mut() {
             o.on_step(&s, &v)?;
         }

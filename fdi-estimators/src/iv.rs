@@ -1,0 +1,508 @@
+//! Recursive instrumental variables with instruments from the known excitation (two-stage,
+//! closed-loop IV), and the shared "IV-RLS" kernel of [`crate::Els`] and [`Iv`].
+//!
+//! # Why
+//! With measurement noise on y, the regressor φ(k) of a state-variable-filter structure holds
+//! filtered past noise and the equation error is coloured, so least squares is biased; in closed
+//! loop the noise also reaches the input through the controller. Instruments ζ(k) correlated with
+//! φ(k) but not with the noise give a consistent estimate: θ̂ solves Σ ζ(φᵀθ − y) = 0.
+//!
+//! # Instruments from the excitation (two stages, per sample k)
+//! 1. a bank of `filters` cascaded first-order low-passes of rate p (1/s) driven by the excitation
+//!    w: z₀ = w, z_i(k+1) = z_i(k) + T·p·(z_{i−1}(k) − z_i(k)) (δ realisation; 0 < pT < 1), z(k)
+//!    holding w up to k − 1. w is set by the experimenter, independent of the noise;
+//! 2. the projection of φ on z, Γ̂ (filters × n), by recursive least squares with the estimator's
+//!    own forgetting (P_z(0) = `pz0`·I): ζ(k) = Γ̂(k−1)ᵀ z(k) — the part of φ(k) the excitation
+//!    explains, i.e. an estimate of the noise-free regressor (two-stage least squares);
+//! 3. the IV update of (θ̂, P) with ζ(k) (the kernel below), then Γ̂ is updated with (z(k), φ(k))
+//!    and the bank is advanced with w(k).
+//!
+//! For the first `warmup` updates ζ = φ (plain RLS), while Γ̂ converges.
+//!
+//! # The kernel (delta form c = T, w = Γ, f = 1/(1 − λT); shift form c = 1, w = f⁻¹ = λz)
+//! ```text
+//! ε   = y − φᵀθ̂
+//! g   = Pζ,   h = Pᵀφ,   den = w + c·φᵀPζ
+//! θ̂  ← θ̂ + (c/den)·ε·g
+//! P   ← f·(P − (c/den)·g·hᵀ)
+//! ```
+//! With ζ = φ this is SPEC 4.1's hybrid delta RLS with exponential forgetting at rate λ (and SPEC
+//! 4.2's shift RLS, P_shift = (T·λz/Γ)·P_delta), so both forms give the same θ̂ sequence. The IV
+//! P is not symmetric; [`Estimator::covariance`] returns its symmetric part. A den ≤ 0 or a
+//! non-finite candidate refuses the update (θ̂, P untouched). Nothing allocates per update: every
+//! buffer is sized in `new`.
+
+use alloc::borrow::Cow;
+use alloc::format;
+use alloc::vec;
+use alloc::vec::Vec;
+use core::marker::PhantomData;
+
+use fdi_traits::{
+    Estimator, FdiError, GuardCounters, Innovation, PMat, PVec, ParamAlloc, Real, Regression,
+};
+use nalgebra::{DefaultAllocator, Dim};
+
+use crate::form::RlsForm;
+
+/// Largest instrument bank accepted.
+pub const MAX_FILTERS: usize = 32;
+
+/// The IV-RLS kernel on n parameters (module docs), sizes fixed at construction.
+#[derive(Clone, Debug)]
+pub(crate) struct Kernel<T: Real> {
+    n: usize,
+    c: T,
+    w: T,
+    f: T,
+    pub(crate) theta: Vec<T>,
+    /// P, column-major n × n.
+    pub(crate) p: Vec<T>,
+    pn: Vec<T>,
+    p0: Vec<T>,
+    g: Vec<T>,
+    h: Vec<T>,
+}
+
+/// Common settings of the kernel, in the delta form's numbers.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KernelSettings {
+    pub dt: f64,
+    pub gamma: f64,
+    pub lambda: f64,
+}
+
+impl KernelSettings {
+    pub(crate) fn check(&self) -> Result<(), FdiError> {
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(FdiError::invalid(
+                "dt",
+                format!("must be finite and > 0, got {}", self.dt),
+            ));
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0) {
+            return Err(FdiError::invalid(
+                "gamma",
+                format!("Γ must be finite and > 0, got {}", self.gamma),
+            ));
+        }
+        if !(self.lambda.is_finite() && self.lambda >= 0.0 && self.lambda * self.dt < 1.0) {
+            return Err(FdiError::invalid(
+                "lambda",
+                format!(
+                    "the forgetting rate λ must satisfy 0 ≤ λ·dt < 1 (s⁻¹), got λ = {} at dt = {}",
+                    self.lambda, self.dt
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl<T: Real> Kernel<T> {
+    /// `p0_delta`: P(0) of the delta form, column-major n × n (the shift form rescales it).
+    pub(crate) fn new<F: RlsForm>(s: KernelSettings, p0_delta: &[f64]) -> Result<Self, FdiError> {
+        s.check()?;
+        let n2 = p0_delta.len();
+        let n = (n2 as f64).sqrt().round() as usize;
+        if n * n != n2 || n == 0 {
+            return Err(FdiError::DimensionMismatch {
+                what: "P(0)",
+                expected: n * n,
+                found: n2,
+            });
+        }
+        if let Some(x) = p0_delta.iter().find(|x| !x.is_finite()) {
+            return Err(FdiError::invalid(
+                "p0",
+                format!("P(0) must be finite, got {x}"),
+            ));
+        }
+        let lz = 1.0 - s.lambda * s.dt;
+        let (c, w, f, scale) = if F::IS_DELTA {
+            (s.dt, s.gamma, 1.0 / lz, 1.0)
+        } else {
+            (1.0, lz, 1.0 / lz, s.dt * lz / s.gamma)
+        };
+        let p0: Vec<T> = p0_delta.iter().map(|x| T::lit(x * scale)).collect();
+        Ok(Kernel {
+            n,
+            c: T::lit(c),
+            w: T::lit(w),
+            f: T::lit(f),
+            theta: vec![T::zero(); n],
+            p: p0.clone(),
+            pn: p0.clone(),
+            p0,
+            g: vec![T::zero(); n],
+            h: vec![T::zero(); n],
+        })
+    }
+
+    /// One update with regressor `phi`, instruments `zeta` and target `y` (module docs); returns
+    /// (ε, den). Refuses a non-finite input or result with the state untouched.
+    pub(crate) fn update(
+        &mut self,
+        k: u64,
+        phi: &[T],
+        zeta: &[T],
+        y: T,
+    ) -> Result<(T, T), FdiError> {
+        let n = self.n;
+        debug_assert!(phi.len() == n && zeta.len() == n);
+        if !(y.is_finite() && phi.iter().chain(zeta).all(|x| x.is_finite())) {
+            return Err(FdiError::NonFinite {
+                what: "regression (φ, ζ, y)",
+                step: k,
+            });
+        }
+        let mut eps = y;
+        for (t, x) in self.theta.iter().zip(phi) {
+            eps -= *t * *x;
+        }
+        // g = Pζ, h = Pᵀφ (P column-major: column j is p[j n .. (j + 1) n]).
+        self.g.iter_mut().for_each(|x| *x = T::zero());
+        for j in 0..n {
+            let col = &self.p[j * n..(j + 1) * n];
+            let zj = zeta[j];
+            let mut hj = T::zero();
+            for i in 0..n {
+                self.g[i] += col[i] * zj;
+                hj += col[i] * phi[i];
+            }
+            self.h[j] = hj;
+        }
+        let mut s = T::zero();
+        for (a, b) in phi.iter().zip(&self.g) {
+            s += *a * *b;
+        }
+        let den = self.w + self.c * s;
+        if !(den.is_finite() && den > T::zero()) {
+            return Err(FdiError::numerical(
+                "IV update",
+                format!(
+                    "den = w + c·φᵀPζ = {} ≤ 0 at sample {k}: the instruments are not correlated with the regressor",
+                    den.to_f64()
+                ),
+            ));
+        }
+        let kp = self.c / den;
+        let mut ok = true;
+        for j in 0..n {
+            let hj = kp * self.h[j];
+            for i in 0..n {
+                let x = self.f * (self.p[j * n + i] - self.g[i] * hj);
+                ok &= x.is_finite();
+                self.pn[j * n + i] = x;
+            }
+        }
+        let ke = kp * eps;
+        ok &= self.g.iter().all(|g| (*g * ke).is_finite());
+        if !ok {
+            return Err(FdiError::NonFinite {
+                what: "IV covariance update",
+                step: k,
+            });
+        }
+        for (t, g) in self.theta.iter_mut().zip(&self.g) {
+            *t += *g * ke;
+        }
+        core::mem::swap(&mut self.p, &mut self.pn);
+        Ok((eps, den))
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.theta.iter_mut().for_each(|x| *x = T::zero());
+        self.p.copy_from_slice(&self.p0);
+    }
+
+    /// Writes the leading m × m block's symmetric part into `out` (column-major m × m).
+    pub(crate) fn sym_block(&self, m: usize, out: &mut [T]) {
+        let n = self.n;
+        let half = T::lit(0.5);
+        for j in 0..m {
+            for i in 0..m {
+                out[j * m + i] = half * (self.p[j * n + i] + self.p[i * n + j]);
+            }
+        }
+    }
+}
+
+/// Configuration of [`Iv`] (delta-form numbers; the shift form maps them, SPEC 4.2).
+#[derive(Clone, Debug, PartialEq)]
+pub struct IvConfig {
+    /// Sampling period T, s.
+    pub dt: f64,
+    /// Γ > 0 of the delta form.
+    pub gamma: f64,
+    /// Forgetting rate λ, s⁻¹ (0 ≤ λT < 1; 0: none — the consistent choice for a bias study).
+    pub lambda: f64,
+    /// P(0), column-major n × n, delta form (e.g. the structure's SPEC 3.5 P(0)).
+    pub p0: Vec<f64>,
+    /// Number of excitation filters (≥ n, ≤ [`MAX_FILTERS`]).
+    pub filters: usize,
+    /// Their rate p, 1/s (0 < p·T < 1; about the plant's bandwidth).
+    pub filter_rate: f64,
+    /// P_z(0) = pz0·I of the projection's least squares (> 0; large: little prior).
+    pub pz0: f64,
+    /// Updates with ζ = φ (plain RLS) before the instruments are used.
+    pub warmup: u64,
+}
+
+/// Recursive instrumental variables, instruments from the known excitation (module docs).
+#[derive(Clone, Debug)]
+pub struct Iv<T: Real, Np: Dim, F: RlsForm>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    kernel: Kernel<T>,
+    theta: PVec<T, Np>,
+    cov: PMat<T, Np>,
+    phi: Vec<T>,
+    zeta: Vec<T>,
+    /// Filter bank z (nz).
+    z: Vec<T>,
+    rate: T,
+    /// Projection Γ̂, column-major nz × n.
+    gam: Vec<T>,
+    /// P_z, column-major nz × nz, its candidate buffer and its initial value.
+    pz: Vec<T>,
+    pz0: T,
+    gz: Vec<T>,
+    fz: T,
+    warmup: u64,
+    updates: u64,
+    counters: GuardCounters,
+    _form: PhantomData<F>,
+}
+
+impl<T: Real, Np: Dim, F: RlsForm> Iv<T, Np, F>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    /// Validates `cfg` (errors name the field) and sizes every buffer; `np` is the parameter
+    /// dimension (P(0) must be np × np).
+    pub fn new(cfg: &IvConfig, np: Np) -> Result<Self, FdiError> {
+        let kernel = Kernel::new::<F>(
+            KernelSettings {
+                dt: cfg.dt,
+                gamma: cfg.gamma,
+                lambda: cfg.lambda,
+            },
+            &cfg.p0,
+        )?;
+        let n = kernel.n;
+        if n != np.value() {
+            return Err(FdiError::DimensionMismatch {
+                what: "IV P(0)",
+                expected: np.value() * np.value(),
+                found: cfg.p0.len(),
+            });
+        }
+        if !(n..=MAX_FILTERS).contains(&cfg.filters) {
+            return Err(FdiError::invalid(
+                "filters",
+                format!(
+                    "the excitation bank needs between n = {n} (the parameter count) and {MAX_FILTERS} filters, got {}",
+                    cfg.filters
+                ),
+            ));
+        }
+        let pt = cfg.filter_rate * cfg.dt;
+        if !(pt.is_finite() && pt > 0.0 && pt < 1.0) {
+            return Err(FdiError::invalid(
+                "filter_rate",
+                format!(
+                    "the filters' rate p must satisfy 0 < p·dt < 1, got p = {} at dt = {}",
+                    cfg.filter_rate, cfg.dt
+                ),
+            ));
+        }
+        if !(cfg.pz0.is_finite() && cfg.pz0 > 0.0) {
+            return Err(FdiError::invalid(
+                "pz0",
+                format!("must be finite and > 0, got {}", cfg.pz0),
+            ));
+        }
+        let nz = cfg.filters;
+        let mut pz = vec![T::zero(); nz * nz];
+        for i in 0..nz {
+            pz[i * nz + i] = T::lit(cfg.pz0);
+        }
+        let mut iv = Iv {
+            theta: PVec::<T, Np>::zeros_generic(np, nalgebra::U1),
+            cov: PMat::<T, Np>::zeros_generic(np, np),
+            phi: vec![T::zero(); n],
+            zeta: vec![T::zero(); n],
+            z: vec![T::zero(); nz],
+            rate: T::lit(pt),
+            gam: vec![T::zero(); nz * n],
+            pz,
+            pz0: T::lit(cfg.pz0),
+            gz: vec![T::zero(); nz],
+            fz: T::lit(1.0 / (1.0 - cfg.lambda * cfg.dt)),
+            warmup: cfg.warmup,
+            updates: 0,
+            counters: GuardCounters::default(),
+            kernel,
+            _form: PhantomData,
+        };
+        iv.publish();
+        Ok(iv)
+    }
+
+    fn publish(&mut self) {
+        for (o, t) in self.theta.iter_mut().zip(&self.kernel.theta) {
+            *o = *t;
+        }
+        let n = self.kernel.n;
+        self.kernel.sym_block(n, self.cov.as_mut_slice());
+    }
+
+    /// Stage 2 of the instruments, then the projection's update and the bank's advance.
+    fn step(&mut self, reg: &Regression<T, Np>, w: Option<T>) -> Result<Innovation<T>, FdiError> {
+        let n = self.kernel.n;
+        let nz = self.z.len();
+        for (o, x) in self.phi.iter_mut().zip(reg.phi.iter()) {
+            *o = *x;
+        }
+        let use_iv = w.is_some() && self.updates >= self.warmup;
+        if use_iv {
+            for j in 0..n {
+                let col = &self.gam[j * nz..(j + 1) * nz];
+                self.zeta[j] = col
+                    .iter()
+                    .zip(&self.z)
+                    .fold(T::zero(), |a, (g, z)| a + *g * *z);
+            }
+        } else {
+            self.zeta.copy_from_slice(&self.phi);
+        }
+        if let Some(w) = w {
+            if !w.is_finite() {
+                self.counters.rejected_non_finite += 1;
+                return Err(FdiError::NonFinite {
+                    what: "excitation w",
+                    step: reg.k,
+                });
+            }
+        }
+        let (eps, den) = match self.kernel.update(reg.k, &self.phi, &self.zeta, reg.y) {
+            Ok(x) => x,
+            Err(e) => {
+                if matches!(e, FdiError::NonFinite { .. }) {
+                    self.counters.rejected_non_finite += 1;
+                }
+                return Err(e);
+            }
+        };
+        self.updates += 1;
+        self.counters.updates += 1;
+        self.publish();
+        if let Some(w) = w {
+            // Projection: Γ̂ ← Γ̂ + g_z (φ − Γ̂ᵀz)ᵀ, g_z = P_z z/(1 + zᵀP_z z), P_z ← f(P_z − g_z zᵀP_z).
+            for i in 0..nz {
+                let mut a = T::zero();
+                for j in 0..nz {
+                    a += self.pz[j * nz + i] * self.z[j];
+                }
+                self.gz[i] = a;
+            }
+            let s = self
+                .z
+                .iter()
+                .zip(&self.gz)
+                .fold(T::zero(), |a, (z, g)| a + *z * *g);
+            let d = T::one() + s;
+            for j in 0..nz {
+                for i in 0..nz {
+                    let x = self.fz * (self.pz[j * nz + i] - self.gz[i] * self.gz[j] / d);
+                    self.pz[j * nz + i] = x;
+                }
+            }
+            for j in 0..n {
+                let col = &mut self.gam[j * nz..(j + 1) * nz];
+                let pred = col
+                    .iter()
+                    .zip(&self.z)
+                    .fold(T::zero(), |a, (g, z)| a + *g * *z);
+                let r = (self.phi[j] - pred) / d;
+                for (g, gz) in col.iter_mut().zip(&self.gz) {
+                    *g += *gz * r;
+                }
+            }
+            if !self.pz.iter().chain(&self.gam).all(|x| x.is_finite()) {
+                return Err(FdiError::NonFinite {
+                    what: "IV instrument projection",
+                    step: reg.k,
+                });
+            }
+            // Bank: z_i(k+1) = z_i + pT (z_{i−1} − z_i), z_{−1} = w(k).
+            let mut prev = w;
+            for zi in self.z.iter_mut() {
+                let old = *zi;
+                *zi = old + self.rate * (prev - old);
+                prev = old;
+            }
+        }
+        Ok(Innovation {
+            k: reg.k,
+            error: eps,
+            scale: den,
+        })
+    }
+}
+
+impl<T: Real, Np: Dim, F: RlsForm> Estimator for Iv<T, Np, F>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+    PMat<T, Np>: Send,
+    PVec<T, Np>: Send,
+{
+    type T = T;
+    type Np = Np;
+
+    /// Without an excitation: the RLS update (ζ = φ).
+    fn update(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, FdiError> {
+        self.step(reg, None)
+    }
+
+    fn theta(&self) -> &PVec<T, Np> {
+        &self.theta
+    }
+
+    /// The symmetric part of the IV recursion's P (= P for ζ = φ).
+    fn covariance(&self) -> Cow<'_, PMat<T, Np>> {
+        Cow::Borrowed(&self.cov)
+    }
+
+    fn reset(&mut self) {
+        self.kernel.reset();
+        self.z.iter_mut().for_each(|x| *x = T::zero());
+        self.gam.iter_mut().for_each(|x| *x = T::zero());
+        let nz = self.z.len();
+        self.pz.iter_mut().for_each(|x| *x = T::zero());
+        for i in 0..nz {
+            self.pz[i * nz + i] = self.pz0;
+        }
+        self.updates = 0;
+        self.counters = GuardCounters::default();
+        self.publish();
+    }
+
+    fn counters(&self) -> GuardCounters {
+        self.counters
+    }
+
+    fn uses_excitation(&self) -> bool {
+        true
+    }
+
+    fn update_with_excitation(
+        &mut self,
+        reg: &Regression<T, Np>,
+        w: T,
+    ) -> Result<Innovation<T>, FdiError> {
+        self.step(reg, Some(w))
+    }
+}
