@@ -17,7 +17,10 @@
 //! 3. the IV update of (θ̂, P) with ζ(k) (the kernel below), then Γ̂ is updated with (z(k), φ(k))
 //!    and the bank is advanced with w(k).
 //!
-//! For the first `warmup` updates ζ = φ (plain RLS), while Γ̂ converges.
+//! For the first `warmup` updates ζ = φ (plain RLS) while Γ̂ converges; at the switch P is
+//! multiplied by [`WARMUP_DISCOUNT`] = 100, so the (biased) least-squares information of the warm-up
+//! counts as 1 % of its samples, while P keeps a shape that makes the first IV steps small (a reset
+//! to P(0) makes den = Γ + T·φᵀPζ change sign with still-poor instruments).
 //!
 //! # The kernel (delta form c = T, w = Γ, f = 1/(1 − λT); shift form c = 1, w = f⁻¹ = λz)
 //! ```text
@@ -28,8 +31,11 @@
 //! ```
 //! With ζ = φ this is SPEC 4.1's hybrid delta RLS with exponential forgetting at rate λ (and SPEC
 //! 4.2's shift RLS, P_shift = (T·λz/Γ)·P_delta), so both forms give the same θ̂ sequence. The IV
-//! P is not symmetric; [`Estimator::covariance`] returns its symmetric part. A den ≤ 0 or a
-//! non-finite candidate refuses the update (θ̂, P untouched). Nothing allocates per update: every
+//! P is not symmetric; [`Estimator::covariance`] returns its symmetric part. With ζ ≠ φ, den can
+//! fall to or below 0 (weak instruments against much noise, φᵀPζ < 0), where the recursion flips
+//! sign and diverges: an update with den ≤ w/2 is **skipped** (θ̂ and P unchanged, the a-priori
+//! residual still reported) and counted in `GuardCounters::bound_activations`. A non-finite
+//! candidate is refused with an error (θ̂, P untouched). Nothing allocates per update: every
 //! buffer is sized in `new`.
 
 use alloc::borrow::Cow;
@@ -45,6 +51,9 @@ use nalgebra::{DefaultAllocator, Dim};
 
 use crate::form::RlsForm;
 
+/// Factor on P at the end of the RLS warm-up (module docs).
+pub const WARMUP_DISCOUNT: f64 = 100.0;
+
 /// Largest instrument bank accepted.
 pub const MAX_FILTERS: usize = 32;
 
@@ -53,7 +62,7 @@ pub const MAX_FILTERS: usize = 32;
 pub(crate) struct Kernel<T: Real> {
     n: usize,
     c: T,
-    w: T,
+    pub(crate) w: T,
     f: T,
     pub(crate) theta: Vec<T>,
     /// P, column-major n × n.
@@ -140,7 +149,8 @@ impl<T: Real> Kernel<T> {
     }
 
     /// One update with regressor `phi`, instruments `zeta` and target `y` (module docs); returns
-    /// (ε, den). Refuses a non-finite input or result with the state untouched.
+    /// (ε, den). Refuses a non-finite input or result with the state untouched; returns den = NaN
+    /// (and changes nothing) when den ≤ w/2, which only an IV update can reach (module docs).
     pub(crate) fn update(
         &mut self,
         k: u64,
@@ -177,14 +187,16 @@ impl<T: Real> Kernel<T> {
             s += *a * *b;
         }
         let den = self.w + self.c * s;
-        if !(den.is_finite() && den > T::zero()) {
-            return Err(FdiError::numerical(
-                "IV update",
-                format!(
-                    "den = w + c·φᵀPζ = {} ≤ 0 at sample {k}: the instruments are not correlated with the regressor",
-                    den.to_f64()
-                ),
-            ));
+        if !den.is_finite() {
+            return Err(FdiError::NonFinite {
+                what: "IV update denominator",
+                step: k,
+            });
+        }
+        if den <= self.w * T::lit(0.5) {
+            // φ and ζ point apart in the metric P (weak instruments against much noise): the
+            // recursion would flip sign or blow up. Skip the sample (counted by the caller).
+            return Ok((eps, T::lit(f64::NAN)));
         }
         let kp = self.c / den;
         let mut ok = true;
@@ -214,6 +226,11 @@ impl<T: Real> Kernel<T> {
     pub(crate) fn reset(&mut self) {
         self.theta.iter_mut().for_each(|x| *x = T::zero());
         self.p.copy_from_slice(&self.p0);
+    }
+
+    /// P ← s·P, θ̂ kept (the start of the IV phase after an RLS warm-up).
+    pub(crate) fn scale_covariance(&mut self, s: T) {
+        self.p.iter_mut().for_each(|x| *x *= s);
     }
 
     /// Writes the leading m × m block's symmetric part into `out` (column-major m × m).
@@ -367,6 +384,10 @@ where
             *o = *x;
         }
         let use_iv = w.is_some() && self.updates >= self.warmup;
+        if use_iv && self.warmup > 0 && self.updates == self.warmup {
+            // The warm-up's least-squares information is biased: discount it (module docs).
+            self.kernel.scale_covariance(T::lit(WARMUP_DISCOUNT));
+        }
         if use_iv {
             for j in 0..n {
                 let col = &self.gam[j * nz..(j + 1) * nz];
@@ -378,16 +399,22 @@ where
         } else {
             self.zeta.copy_from_slice(&self.phi);
         }
-        if let Some(w) = w {
-            if !w.is_finite() {
-                self.counters.rejected_non_finite += 1;
-                return Err(FdiError::NonFinite {
-                    what: "excitation w",
-                    step: reg.k,
-                });
-            }
+        if w.is_some_and(|w| !w.is_finite()) {
+            self.counters.rejected_non_finite += 1;
+            return Err(FdiError::NonFinite {
+                what: "excitation w",
+                step: reg.k,
+            });
         }
         let (eps, den) = match self.kernel.update(reg.k, &self.phi, &self.zeta, reg.y) {
+            Ok((eps, den)) if !den.is_finite() => {
+                self.counters.bound_activations += 1;
+                return Ok(Innovation {
+                    k: reg.k,
+                    error: eps,
+                    scale: self.kernel.w,
+                });
+            }
             Ok(x) => x,
             Err(e) => {
                 if matches!(e, FdiError::NonFinite { .. }) {

@@ -54,6 +54,7 @@ pub mod engine;
 pub mod error;
 pub mod experiment;
 pub mod montecarlo;
+pub mod noise_bias;
 pub mod observe;
 pub mod output;
 pub mod plot;

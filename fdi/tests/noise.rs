@@ -123,3 +123,95 @@ fn noise_keys_sweep() {
     // The drift's period defaults to the run's duration.
     assert_eq!(exp.noise.variance_drift.unwrap().period, 1.2);
 }
+
+/// Issue 16 item 4's claim at one noise level (docs/numerics.md, "Estimators with a noise model"):
+/// on the closed-loop MLV with AR(1) (ρ = 0.8) measurement noise of σ = 6 µm, dt = 50 µs, 3 s runs,
+/// least squares (rls, λ = 0) is biased by more than 10 % on a0 and b0 (measured +11.2 %, +11.4 %
+/// over 200 runs), instrumental variables from the excitation by less than 1 % (+0.5 %, +0.3 %);
+/// a1 carries the structural O(dt) bias of +0.9 % (noise-free) plus ≈ 1 % from the noise.
+/// 100 runs per estimator (same data for both).
+#[test]
+fn iv_removes_the_least_squares_bias_of_coloured_noise() {
+    let study = fdi::noise_bias::BiasStudy {
+        stds: vec![6e-6],
+        runs: 100,
+        estimators: vec!["rls".into(), "iv".into()],
+        ..Default::default()
+    };
+    let rows = fdi::noise_bias::run(&fdi::plugins::builtin(), &study).unwrap();
+    let get = |est: &str, p: &str| {
+        rows.iter()
+            .find(|r| r.estimator == est && r.parameter == p)
+            .unwrap()
+            .clone()
+    };
+    for p in ["a0", "b0"] {
+        let (ls, iv) = (get("rls", p), get("iv", p));
+        assert!(ls.bias - ls.ci95 > 0.10, "LS {p}: {ls:?}");
+        assert!(iv.bias.abs() < 0.01, "IV {p}: {iv:?}");
+        assert!(
+            iv.bias.abs() + iv.ci95 < 0.25 * ls.bias,
+            "IV {p}: {iv:?}, LS {ls:?}"
+        );
+    }
+    let (ls, iv) = (get("rls", "a1"), get("iv", "a1"));
+    assert!(ls.bias + ls.ci95 < -0.08, "LS a1: {ls:?}");
+    assert!(iv.bias.abs() < 0.03, "IV a1: {iv:?}");
+}
+
+/// The noise estimators' tables are validated with their own keys.
+#[test]
+fn noise_estimator_keys_are_validated() {
+    let key = |extra: &str| {
+        let sc = Scenario::from_toml(
+            &format!(
+                "[run]\nduration = 1.2\n[fault]\n[tests]\ncalibrate = false\nenabled = []\n{extra}"
+            ),
+            "e.toml",
+        )
+        .unwrap();
+        match resolve(&sc) {
+            Err(AppError::ConfigValue { key, .. }) => key,
+            other => panic!("{extra}: {other:?}"),
+        }
+    };
+    assert_eq!(
+        key("[estimator]\nkind = \"iv\"\n[estimator.iv]\nfilters = 0"),
+        "estimator.iv.filters"
+    );
+    assert_eq!(
+        key("[estimator]\nkind = \"iv\"\n[estimator.iv]\nfilter_rate = 1e5"),
+        "estimator.iv.filter_rate"
+    );
+    assert_eq!(
+        key("[estimator]\nkind = \"iv\"\n[estimator.iv]\nlambda = -1.0"),
+        "estimator.iv.lambda"
+    );
+    assert_eq!(
+        key("[estimator]\nkind = \"els\"\n[estimator.els]\norder = 0"),
+        "estimator.els.order"
+    );
+    assert_eq!(
+        key("[estimator]\nkind = \"els\"\n[estimator.els]\nnoise_scale = 0.0"),
+        "estimator.els.noise_scale"
+    );
+}
+
+/// `iv` needs the excitation: on recorded data without one it is refused at the first sample.
+#[test]
+fn iv_refuses_data_without_an_excitation() {
+    let sc = Scenario::from_toml(
+        "[run]\nduration = 1.2\n[fault]\n[tests]\ncalibrate = false\nenabled = []\n[estimator]\nkind = \"iv\"\n",
+        "e.toml",
+    )
+    .unwrap();
+    let exp = resolve(&sc).unwrap();
+    let mut det = exp.factory.make(&[]).unwrap();
+    let mut rec = fdi::detector::Recorded {
+        dt: exp.dt,
+        u: vec![0.1; 100],
+        y: vec![0.0; 100],
+    };
+    let err = det.run(&mut rec, 100, &mut []).unwrap_err().to_string();
+    assert!(err.contains("excitation"), "{err}");
+}

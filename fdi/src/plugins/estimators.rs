@@ -243,7 +243,7 @@ impl Default for RlsTable {
     }
 }
 
-fn check_lambda(key: &str, lambda: f64, dt: f64) -> Result<(), ConfigIssue> {
+pub(crate) fn check_lambda(key: &str, lambda: f64, dt: f64) -> Result<(), ConfigIssue> {
     ConfigIssue::non_negative(key, lambda)?;
     let l_dt = lambda * dt;
     if l_dt >= 1.0 {
@@ -265,7 +265,7 @@ pub const GAMMA_RANGE: (f64, f64) = (1e-6, 1e6);
 /// 1/α − 1 loses the scalar's range.
 pub const MIN_ALPHA: f64 = 1e-6;
 
-fn check_common(gamma: f64, alpha: f64, form: OperatorForm) -> Result<(), ConfigIssue> {
+pub(crate) fn check_common(gamma: f64, alpha: f64, form: OperatorForm) -> Result<(), ConfigIssue> {
     ConfigIssue::positive("gamma", gamma)?;
     if !(GAMMA_RANGE.0..=GAMMA_RANGE.1).contains(&gamma) {
         return Err(ConfigIssue::new(
@@ -297,7 +297,7 @@ fn check_common(gamma: f64, alpha: f64, form: OperatorForm) -> Result<(), Config
 
 /// Cov(θ̂) ≈ c·σ̂²·P: c = 1 for the shift RLS; the delta RLS's P is the shift one divided by
 /// dt·λz/Γ (SPEC 4.2).
-fn covariance_scale_of(lambda: f64, gamma: f64, form: OperatorForm, dt: f64) -> f64 {
+pub(crate) fn covariance_scale_of(lambda: f64, gamma: f64, form: OperatorForm, dt: f64) -> f64 {
     match form {
         OperatorForm::Delta => dt * (1.0 - lambda * dt) / gamma,
         _ => 1.0,

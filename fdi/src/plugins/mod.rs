@@ -6,12 +6,13 @@
 //! |---|---|
 //! | plants | `mlv` ([`mlv::MlvPlant`]), `dc_motor` ([`dc_motor::DcMotorPlant`]) |
 //! | structures | `paper2`, `full3`, `second_order` ([`structures`]) |
-//! | estimators | `rls` (every covariance modification, chains, every update form), `ud` ([`estimators`]) |
+//! | estimators | `rls` (every covariance modification, chains, every update form), `ud` ([`estimators`]); `els`, `iv` (noise models, [`noise_estimators`]) |
 //! | residual tests | `chi2`, `fisher`, `student`, `cusum`, `cusum_var`, `glr`, `page_hinkley`, `param_change` ([`tests`]) |
 
 pub mod dc_motor;
 pub mod estimators;
 pub mod mlv;
+pub mod noise_estimators;
 pub mod structures;
 pub mod tests;
 
@@ -27,7 +28,13 @@ pub type BuiltinStructures = (
 );
 
 /// The built-in estimators, as a type-level list (extend it with [`crate::commands::Cli::estimator`]).
-pub type BuiltinEstimators = (estimators::UdEstimator, (estimators::RlsEstimator, ()));
+pub type BuiltinEstimators = (
+    noise_estimators::ElsEstimator,
+    (
+        noise_estimators::IvEstimator,
+        (estimators::UdEstimator, (estimators::RlsEstimator, ())),
+    ),
+);
 
 /// Every built-in plug-in.
 pub fn builtin() -> Registry {
