@@ -8,6 +8,8 @@
 //! | [`Rls<T, Np, F, C>`](Rls) | one kernel: form `F` = [`Delta`](fdi_traits::Delta) (hybrid delta RLS, paper eq. 12, SPEC 4.1) or [`Shift`](fdi_traits::Shift) (SPEC 4.2); covariance modification `C` |
 //! | [`DeltaRls`], [`ShiftRls`] | aliases with [`ExpForgetting`] as the default `C` |
 //! | [`UdRls<T, Np, F>`](UdRls) | Bierman U-D factorised update with exponential forgetting |
+//! | [`Els<T, Np, F>`](Els) | recursive extended least squares: φ extended with past residuals (ARMAX-type noise model) |
+//! | [`Iv<T, Np, F>`](Iv) | recursive instrumental variables, instruments from the known excitation (two-stage) |
 //! | [`AnyRls<T, Np, F>`](AnyRls) | either of the two, chosen at run time; the kernel's modifier is an [`AnyModifier`] (every built-in modification, and chains of them, behind one enum; bit-identical to the static types) |
 //! | [`batch`] (feature `std`) | faer QR batch least squares, the reference for the tests |
 //!
