@@ -42,6 +42,7 @@ where
     needs_cov: bool,
     /// [u_s, y_s] of the structure's coordinates (the ADC divides by them).
     scale: [f64; 2],
+    uses_excitation: bool,
 }
 
 /// What one sample produced, borrowed from the detector (valid until the next step). φ and θ̂ are
@@ -76,6 +77,7 @@ where
         let scale = model.sample_scale();
         let n_model = model.info().model_names.len();
         let needs_cov = tests.iter().any(|t| t.needs_covariance());
+        let uses_excitation = est.uses_excitation();
         let n = est.theta().len();
         Detector {
             decisions: vec![Decision::Warmup; tests.len()],
@@ -90,6 +92,7 @@ where
             missing: 0,
             needs_cov,
             scale,
+            uses_excitation,
         }
     }
 
@@ -160,6 +163,19 @@ where
     /// dropout) holds the filters for that sample, skips the estimator update and gives every test an
     /// invalid observation (its state does not change); it is counted.
     pub fn step(&mut self, k: u64, u: f64, y: f64) -> Result<StepView<'_>, FdiError> {
+        self.step_excited(k, u, y, f64::NAN)
+    }
+
+    /// [`Detector::step`] with the excitation w(k) of the sample (NaN: unknown). Only an estimator
+    /// that [uses the excitation](Estimator::uses_excitation) reads it (through
+    /// [`Estimator::update_with_excitation`]); for it an unknown w is an error naming the sample.
+    pub fn step_excited(
+        &mut self,
+        k: u64,
+        u: f64,
+        y: f64,
+        w: f64,
+    ) -> Result<StepView<'_>, FdiError> {
         let missing = !(u.is_finite() && y.is_finite());
         if missing {
             self.missing += 1;
@@ -172,6 +188,17 @@ where
         let reg = self.model.regress(&mut self.state, k, uu, yy);
         let innov = if missing {
             Innovation::missing(k)
+        } else if self.uses_excitation {
+            if !w.is_finite() {
+                return Err(FdiError::Unsupported {
+                    what: "excitation",
+                    reason: format!(
+                        "the estimator builds its instruments from the excitation w(k), which is unknown at sample {k} (recorded data without an excitation column, or a non-finite value); use an estimator that does not need it"
+                    ),
+                });
+            }
+            self.est
+                .update_with_excitation(&reg, M::T::lit(w / self.scale[0]))?
         } else {
             self.est.update(&reg)?
         };
@@ -248,7 +275,7 @@ where
 {
     for k in 0..steps {
         let s = src.next(k)?;
-        let v = det.step(k, s.u, s.y)?;
+        let v = det.step_excited(k, s.u, s.y, s.w)?;
         for o in observers.iter_mut() {
             o.on_step(&s, &v)?;
         }
