@@ -47,6 +47,8 @@
 //!   for a per-sample false-alarm rate or a per-run probability of any false alarm.
 //! * [`metrics`] (std): per-sample / per-run false-alarm rates, detection rate, delay mean / median /
 //!   p90, ARL0, with Clopper–Pearson, Wilson, batch-means and order-statistic intervals; mergeable.
+//! * [`bootstrap`] (std): circular block bootstrap of a dependent statistic's quantiles (thresholds
+//!   and their intervals from one fault-free recording), Politis–White block length.
 //! * [`scoring`] (std): exceedance scores, ROC points from per-run scores, the per-sample rate over
 //!   runs with runs as batches.
 //! * [`isolate`] (std): ratios after/before of physical parameters, band and delta-method interval
@@ -131,6 +133,8 @@
 extern crate alloc;
 
 pub mod bank;
+#[cfg(feature = "std")]
+pub mod bootstrap;
 pub mod calibrate;
 pub mod common;
 pub mod cusum;
