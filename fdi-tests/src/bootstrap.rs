@@ -205,7 +205,7 @@ pub fn politis_white(x: &[f64]) -> Result<f64, FdiError> {
         lr += 2.0 * lam * acv[k];
     }
     let d_cb = 4.0 / 3.0 * lr * lr;
-    if !(d_cb > 0.0) {
+    if d_cb.is_nan() || d_cb <= 0.0 {
         return Ok(b_max.max(1.0));
     }
     let b = (2.0 * g * g / d_cb).cbrt() * nf.cbrt();
