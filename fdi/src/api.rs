@@ -46,7 +46,7 @@ use crate::experiment::{Experiment, Overrides};
 use crate::montecarlo::Study;
 use crate::observe::Twin;
 use crate::progress::Progress;
-use crate::recorded::NanPolicy;
+use crate::recorded::{Marks, NanPolicy, RecordedPlan};
 use crate::registry::{Registry, Signal, Signals};
 use crate::report::RunSummary;
 use crate::run::{Input, TrajectoryLayout, run_observed};
@@ -115,6 +115,36 @@ impl Control {
             control: self,
             pending: 0,
         }
+    }
+}
+
+/// An observer that only checks the cancel flag every [`CHECK_EVERY`] samples (no counting): for
+/// passes over the caller's data that are not the run itself (a segment calibration).
+#[derive(Debug)]
+pub struct CancelCheck<'a> {
+    control: &'a Control,
+    pending: u64,
+}
+
+impl Control {
+    /// A [`CancelCheck`] for one pass.
+    pub fn checker(&self) -> CancelCheck<'_> {
+        CancelCheck {
+            control: self,
+            pending: 0,
+        }
+    }
+}
+
+impl Observer for CancelCheck<'_> {
+    #[inline]
+    fn on_step(&mut self, _s: &Sample, _v: &StepView<'_>) -> Result<(), AppError> {
+        self.pending += 1;
+        if self.pending == CHECK_EVERY {
+            self.pending = 0;
+            self.control.check()?;
+        }
+        Ok(())
     }
 }
 
@@ -474,10 +504,12 @@ pub fn check_arrays(
 /// The experiment `fdi estimate` runs on `n` recorded samples at period `dt` — the one set-up of
 /// the command and of [`estimate`]: the settings of `config` (the default scenario without its
 /// fault when `None`, and without a fault when `config` has no `[fault]` table: recorded data has
-/// no fault unless the user marks one), run length and period from the data, no calibration (no
-/// fault-free runs to calibrate on). Refuses data shorter than the filters' warm-up and the
-/// reference window. `data` names the data in messages and `dt_from` where the period came from
-/// (`--dt`, a time column): a period or length the scenario cannot take blames them, not the file.
+/// no fault unless the user marks one), run length and period from the data, no calibration runs
+/// (no fault-free runs to simulate), and the plan of the recording ([`RecordedPlan::resolve`]:
+/// `marks` from the command line over `[recorded]` over the `[fault]` onset). Refuses data shorter
+/// than the filters' warm-up and the reference window. `data` names the data in messages and
+/// `dt_from` where the period came from (`--dt`, a time column): a period or length the scenario
+/// cannot take blames them, not the file.
 pub fn estimate_experiment(
     reg: &Registry,
     config: Option<&Scenario>,
@@ -485,7 +517,8 @@ pub fn estimate_experiment(
     n: usize,
     data: &str,
     dt_from: &str,
-) -> Result<Experiment, AppError> {
+    marks: &Marks,
+) -> Result<(Experiment, RecordedPlan), AppError> {
     let mut sc = match config {
         Some(sc) => sc.clone(),
         None => Scenario::default_scenario(),
@@ -541,7 +574,8 @@ pub fn estimate_experiment(
             ),
         });
     }
-    Ok(exp)
+    let plan = RecordedPlan::resolve(&exp, marks, n, data)?;
+    Ok((exp, plan))
 }
 
 /// `fdi estimate` on arrays: checks them ([`check_arrays`]), resolves the experiment
@@ -557,11 +591,22 @@ pub fn estimate(
     nan: NanPolicy,
     control: &Control,
 ) -> Result<RunValues, AppError> {
-    estimate_labelled(reg, u, y, time, config, nan, ("u", "y"), control)
+    estimate_labelled(
+        reg,
+        u,
+        y,
+        time,
+        config,
+        nan,
+        ("u", "y"),
+        &Marks::default(),
+        control,
+    )
 }
 
 /// [`estimate`] with the names of the input and output (`input <name>` in the figures' labels,
-/// as `fdi estimate --input <name>` labels them).
+/// as `fdi estimate --input <name>` labels them) and the marks of `--fault-at` and
+/// `--calibrate-on` (`fault_at`, `calibrate_on` of `fdi.estimate`).
 pub fn estimate_labelled(
     reg: &Registry,
     u: &[f64],
@@ -570,15 +615,15 @@ pub fn estimate_labelled(
     config: Option<&Scenario>,
     nan: NanPolicy,
     labels: (&str, &str),
+    marks: &Marks,
     control: &Control,
 ) -> Result<RunValues, AppError> {
     let (dt, missing) = check_arrays(u, y, time, nan)?;
-    let exp = estimate_experiment(reg, config, dt, u.len(), ARRAYS, "dt")?;
+    let (exp, plan) = estimate_experiment(reg, config, dt, u.len(), ARRAYS, "dt", marks)?;
     let signals = Signals {
         input: Signal::new(format!("input {}", labels.0), "-"),
         output: Signal::new(format!("output {}", labels.1), "-"),
     };
-    let split = exp.fault_sample;
     let infinite = missing > 0 && u.iter().chain(y).any(|v| v.is_infinite());
     let input = if infinite {
         let nan_of = |v: &f64| if v.is_finite() { *v } else { f64::NAN };
@@ -589,13 +634,13 @@ pub fn estimate_labelled(
                 y: y.iter().map(nan_of).collect(),
             },
             signals,
-            split,
+            plan,
         }
     } else {
         Input::Borrowed {
             data: RecordedSlice { dt, u, y },
             signals,
-            split,
+            plan,
         }
     };
     run_values(&exp, input, Progress::new(true), control)
@@ -987,8 +1032,16 @@ mod tests {
             2,
         )
         .unwrap();
-        let exp = estimate_experiment(&reg, None, 1e-3, u.len(), "rec.csv", "--dt").unwrap();
-        let split = exp.fault_sample;
+        let (exp, plan) = estimate_experiment(
+            &reg,
+            None,
+            1e-3,
+            u.len(),
+            "rec.csv",
+            "--dt",
+            &Marks::default(),
+        )
+        .unwrap();
         let signals = Signals {
             input: Signal::new("input u", "-"),
             output: Signal::new("output y", "-"),
@@ -998,7 +1051,7 @@ mod tests {
             Input::Recorded {
                 data: loaded.data,
                 signals,
-                split,
+                plan,
             },
             Progress::new(true),
             &Control::new(),

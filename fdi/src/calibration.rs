@@ -8,18 +8,27 @@
 //! whose statistic does not depend on its own alarms is evaluated exactly by reclassifying its
 //! nominal statistic ([`Twin::Bounds`]); a test that restarts after an alarm gets a second copy with
 //! the calibrated threshold ([`Twin::Bank`]).
+//!
+//! On recorded data there are no fault-free runs to simulate: [`calibrate_on_segment`] takes the
+//! thresholds from one fault-free segment of the recording by a circular block bootstrap
+//! (`fdi_tests::bootstrap`), with their confidence intervals.
 
 use rayon::prelude::*;
 
 use fdi_tests::Threshold;
+use fdi_tests::bootstrap::{
+    BootstrapConfig, QuantileInterval, block_bootstrap_quantiles, tail_levels,
+};
 use fdi_tests::calibrate::{Calibrator, SketchConfig};
 use fdi_traits::Bounds;
 
+use crate::detector::{Observer, Sample, Source, StepView};
 use crate::engine::BankEntry;
 use crate::error::AppError;
 use crate::experiment::Experiment;
 use crate::observe::{CalibrationCollector, Twin};
 use crate::progress::Progress;
+use crate::recorded::SegmentPlan;
 use crate::sim::{RunKind, SimSource};
 
 /// The nominal bank: every enabled test at its nominal threshold.
@@ -133,4 +142,112 @@ pub fn bank_with_calibration(
         }
     }
     (bank, twins)
+}
+
+/// One test's thresholds from a calibration segment ([`calibrate_on_segment`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentTest {
+    /// Statistics the test produced in the segment.
+    pub samples: usize,
+    /// Block length of the bootstrap, samples.
+    pub block_length: usize,
+    /// The lower bound's quantile and interval (two-sided tests).
+    pub lower: Option<QuantileInterval>,
+    /// The upper bound's quantile and interval.
+    pub upper: QuantileInterval,
+}
+
+/// Thresholds taken from one fault-free segment of a recording.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentCalibration {
+    /// Per test (bank order): the calibrated region.
+    pub bounds: Vec<Bounds>,
+    /// Per test: how it was obtained.
+    pub tests: Vec<SegmentTest>,
+}
+
+/// Collects each nominal test's statistics on `[start, end)`.
+struct SegmentCollector {
+    start: u64,
+    end: u64,
+    stats: Vec<Vec<f64>>,
+}
+
+impl Observer for SegmentCollector {
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        if v.k >= self.start && v.k < self.end {
+            for (s, d) in self.stats.iter_mut().zip(v.decisions) {
+                if let Some(x) = d.statistic() {
+                    s.push(x);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Calibrates every test on one fault-free segment of recorded data (`fdi estimate
+/// --calibrate-on`): the detector runs once over `src` (`steps` samples) with copies that never
+/// alarm — as the run calibration does, so a restarting test's statistic is its unrestarted path —
+/// each test's statistics on `[plan.start, plan.end)` are collected, and its region is the
+/// empirical quantiles for the per-sample target in the test's own shape
+/// ([`tail_levels`]: upper tail only, or half the rate in each tail), with circular
+/// block-bootstrap intervals ([`block_bootstrap_quantiles`]; test i uses seed `seed + i`).
+pub fn calibrate_on_segment(
+    exp: &Experiment,
+    src: &mut dyn Source,
+    steps: u64,
+    plan: &SegmentPlan,
+    control: &crate::api::Control,
+) -> Result<SegmentCalibration, AppError> {
+    control.check()?;
+    let never = Threshold::Calibrated(Bounds::two_sided(f64::NEG_INFINITY, f64::INFINITY));
+    let bank: Vec<BankEntry> = exp
+        .tests
+        .iter()
+        .map(|t| BankEntry {
+            test: t.clone(),
+            threshold: never,
+        })
+        .collect();
+    let mut det = exp.factory.make(&bank)?;
+    let len = (plan.end - plan.start) as usize;
+    let mut col = SegmentCollector {
+        start: plan.start,
+        end: plan.end,
+        stats: exp.tests.iter().map(|_| Vec::with_capacity(len)).collect(),
+    };
+    let mut ctl = control.checker();
+    det.run(src, steps, &mut [&mut col, &mut ctl])?;
+    let mut bounds = Vec::with_capacity(exp.tests.len());
+    let mut tests = Vec::with_capacity(exp.tests.len());
+    for (i, (t, stats)) in exp.tests.iter().zip(&col.stats).enumerate() {
+        let fail = |e: fdi_traits::FdiError| AppError::Calibration {
+            test: t.name().to_string(),
+            message: format!(
+                "on the calibration segment ({} statistics): {e}",
+                stats.len()
+            ),
+        };
+        let (lo, hi) = tail_levels(t.calibration_region(), plan.rate).map_err(fail)?;
+        let ps: Vec<f64> = lo.into_iter().chain([hi]).collect();
+        let cfg = BootstrapConfig {
+            seed: plan.bootstrap.seed.wrapping_add(i as u64),
+            ..plan.bootstrap
+        };
+        let r = block_bootstrap_quantiles(stats, &ps, &cfg).map_err(fail)?;
+        let upper = r.quantiles[ps.len() - 1];
+        let lower = lo.map(|_| r.quantiles[0]);
+        bounds.push(match lower {
+            Some(l) => Bounds::two_sided(l.estimate, upper.estimate),
+            None => Bounds::upper(upper.estimate),
+        });
+        tests.push(SegmentTest {
+            samples: r.samples,
+            block_length: r.block_length,
+            lower,
+            upper,
+        });
+    }
+    Ok(SegmentCalibration { bounds, tests })
 }

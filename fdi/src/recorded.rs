@@ -7,8 +7,12 @@
 
 use std::path::Path;
 
+use fdi_tests::bootstrap::{BlockLength, BootstrapConfig};
+
 use crate::detector::Recorded;
 use crate::error::AppError;
+use crate::experiment::Experiment;
+use crate::scenario::CalibrationTarget;
 
 /// What to do with NaN, inf or empty cells.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -42,6 +46,215 @@ pub struct Loaded {
 /// scale the data (by η² and 1/y_scale², for instance), which must stay finite in f64: a value
 /// beyond 1e100 is refused with its line and column (rescale the column instead).
 pub const MAX_MAGNITUDE: f64 = 1e100;
+
+/// What the user marks on a recording from the command line (`--fault-at`, `--calibrate-on`);
+/// each overrides the `[recorded]` key of the same name.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Marks {
+    /// Time of the first faulty sample, s.
+    pub fault_at: Option<f64>,
+    /// Fault-free calibration segment `[start, end)`, s.
+    pub calibrate_on: Option<(f64, f64)>,
+}
+
+/// Parses `T0..T1` (seconds) as `--calibrate-on` takes it.
+pub fn parse_segment(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s.split_once("..").ok_or_else(|| {
+        format!("`{s}`: give the segment as START..END in seconds, e.g. 1.0..2.5")
+    })?;
+    let num = |v: &str, what: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("`{s}`: the {what} `{}` is not a number", v.trim()))
+    };
+    Ok((num(a, "start")?, num(b, "end")?))
+}
+
+/// A fault-free segment of a recording to calibrate the thresholds on (SPEC 5 on one recording):
+/// sample indices `[start, end)`, the per-sample target rate and the bootstrap's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentPlan {
+    /// First sample of the segment.
+    pub start: u64,
+    /// One past its last sample.
+    pub end: u64,
+    /// Target per-sample false-alarm rate (`tests.calibration_rate`).
+    pub rate: f64,
+    /// The block bootstrap's settings (`[recorded]`).
+    pub bootstrap: BootstrapConfig,
+}
+
+/// How a recording is split and calibrated: the resolved [`Marks`] and `[recorded]` keys.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RecordedPlan {
+    /// The first faulty sample ("before" ends there), if a fault is marked.
+    pub split: Option<u64>,
+    /// The calibration segment, if any.
+    pub calibrate: Option<SegmentPlan>,
+}
+
+impl RecordedPlan {
+    /// Resolves the marks against the experiment of `n` recorded samples: the command line wins
+    /// over `[recorded]`, which wins over the `[fault]` onset of the config. `data` names the data
+    /// in messages. A fault must come after the reference window and inside the record; a segment
+    /// must lie in the monitored part, before the fault, and leave monitored samples to hold out.
+    pub fn resolve(
+        exp: &Experiment,
+        marks: &Marks,
+        n: usize,
+        data: &str,
+    ) -> Result<RecordedPlan, AppError> {
+        let rec = &exp.file.recorded;
+        let file = exp.scenario.origin.clone();
+        let dt = exp.dt;
+        let n = n as u64;
+        let end_s = n as f64 * dt;
+        let ref_end = exp.file.tests.reference_end;
+        // Who set a value: the flag's name or the config key, for the messages.
+        let blame = |flag: bool, name: &str, key: &str, reason: String| {
+            if flag {
+                AppError::Usage(format!("{name}: {reason}"))
+            } else {
+                AppError::ConfigValue {
+                    file: file.clone(),
+                    key: key.into(),
+                    reason,
+                }
+            }
+        };
+        let sample = |t: f64| (t / dt).round() as u64;
+        let split = match (marks.fault_at, rec.fault_at) {
+            (None, None) => exp.fault_sample,
+            (f, c) => {
+                let flag = f.is_some();
+                let t = f.or(c).unwrap_or(f64::NAN);
+                let bad = |r: String| blame(flag, "--fault-at", "recorded.fault_at", r);
+                if !t.is_finite() {
+                    return Err(bad(format!("{t} is not a finite time in s")));
+                }
+                let k = sample(t.max(0.0));
+                if t < 0.0 || k <= exp.monitor_start {
+                    return Err(bad(format!(
+                        "{t} s is not after the reference window: the tests estimate the fault-free residual on [tests.reference_start, tests.reference_end) = [{}, {ref_end}) s, so a fault must come later (or move the window)",
+                        exp.file.tests.reference_start
+                    )));
+                }
+                if k >= n {
+                    return Err(bad(format!(
+                        "{t} s is at or after the end of {data} ({n} samples, {end_s} s)"
+                    )));
+                }
+                Some(k)
+            }
+        };
+        let seg = match (marks.calibrate_on, rec.calibrate_on) {
+            (None, None) => None,
+            (f, c) => Some((
+                f.is_some(),
+                f.or(c.map(|[a, b]| (a, b))).unwrap_or_default(),
+            )),
+        };
+        let Some((flag, (t0, t1))) = seg else {
+            return Ok(RecordedPlan {
+                split,
+                calibrate: None,
+            });
+        };
+        let bad = |r: String| blame(flag, "--calibrate-on", "recorded.calibrate_on", r);
+        if !(t0.is_finite() && t1.is_finite() && t0 < t1) {
+            return Err(bad(format!(
+                "[{t0}, {t1}) s is not a segment: give finite times start < end in s"
+            )));
+        }
+        let (k0, k1) = (sample(t0.max(0.0)), sample(t1.max(0.0)));
+        if t0 < 0.0 || k0 < exp.monitor_start {
+            return Err(bad(format!(
+                "the segment starts at {t0} s, before the end of the reference window (tests.reference_end = {ref_end} s): the tests have no statistic there; start it at {ref_end} s or later"
+            )));
+        }
+        if k1 > n {
+            return Err(bad(format!(
+                "the segment ends at {t1} s, after the end of {data} ({n} samples, {end_s} s)"
+            )));
+        }
+        if let Some(kf) = split
+            && k1 > kf
+        {
+            return Err(bad(format!(
+                "the segment [{t0}, {t1}) s reaches past the fault at {} s: it must be fault-free",
+                kf as f64 * dt
+            )));
+        }
+        let monitored_end = split.unwrap_or(n);
+        if k0 <= exp.monitor_start && k1 >= monitored_end {
+            return Err(bad(format!(
+                "the segment [{t0}, {t1}) s covers the whole monitored part [{ref_end}, {}) s: nothing is left to check the thresholds on; calibrate on a part of it",
+                monitored_end as f64 * dt
+            )));
+        }
+        let t = &exp.file.tests;
+        let cfg = |key: &str, reason: String| AppError::ConfigValue {
+            file: file.clone(),
+            key: key.into(),
+            reason,
+        };
+        if t.calibration_target != CalibrationTarget::PerSample {
+            return Err(cfg(
+                "tests.calibration_target",
+                "a segment calibration targets a per-sample rate (one recording has no runs to count): use \"per_sample\"".into(),
+            ));
+        }
+        if !(t.calibration_rate > 0.0 && t.calibration_rate < 1.0) {
+            return Err(cfg(
+                "tests.calibration_rate",
+                format!("must lie in (0, 1), got {}", t.calibration_rate),
+            ));
+        }
+        if rec.resamples == 0 || rec.resamples > fdi_tests::bootstrap::MAX_RESAMPLES {
+            return Err(cfg(
+                "recorded.resamples",
+                format!(
+                    "must lie in 1 ..= {}, got {}",
+                    fdi_tests::bootstrap::MAX_RESAMPLES,
+                    rec.resamples
+                ),
+            ));
+        }
+        if !(rec.confidence > 0.0 && rec.confidence < 1.0) {
+            return Err(cfg(
+                "recorded.confidence",
+                format!("must lie in (0, 1), got {}", rec.confidence),
+            ));
+        }
+        let block = match rec.block_length {
+            None => BlockLength::Auto,
+            Some(l) if l >= 1 && l <= k1 - k0 => BlockLength::Fixed(l as usize),
+            Some(l) => {
+                return Err(cfg(
+                    "recorded.block_length",
+                    format!(
+                        "must lie in 1 ..= {} (the segment's samples), got {l}",
+                        k1 - k0
+                    ),
+                ));
+            }
+        };
+        Ok(RecordedPlan {
+            split,
+            calibrate: Some(SegmentPlan {
+                start: k0,
+                end: k1,
+                rate: t.calibration_rate,
+                bootstrap: BootstrapConfig {
+                    resamples: rec.resamples,
+                    confidence: rec.confidence,
+                    block,
+                    seed: rec.seed,
+                },
+            }),
+        })
+    }
+}
 
 /// How a cell that is not a finite number is treated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

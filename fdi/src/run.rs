@@ -8,16 +8,18 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use crate::api::{Control, RecordedSlice};
-use crate::calibration::{bank_with_calibration, calibrate_with};
+use crate::calibration::{bank_with_calibration, calibrate_on_segment, calibrate_with};
 use crate::detector::{Observer, Recorded, Sample, Source, StepView};
 use crate::error::AppError;
 use crate::experiment::Experiment;
 use crate::observe::{DetectionTracker, SeriesRecorder, TrajectoryCsv, Twin, WindowMeans};
 use crate::output::Staged;
 use crate::progress::Progress;
+use crate::recorded::RecordedPlan;
 use crate::registry::Signals;
 use crate::report::figures::{FigureLabels, figures};
 use crate::report::identifiability::ExcitationObserver;
+use crate::report::segment::HeldOutTracker;
 use crate::report::{CalibrationReport, PluginsUsed, RunFacts, RunSummary, TestFacts};
 use crate::sim::{RunKind, SimSource};
 
@@ -31,8 +33,8 @@ pub enum Input<'a> {
         data: Recorded,
         /// Labels and units of its input and output columns.
         signals: Signals,
-        /// The sample splitting "before" and "after" (a fault marked by the user), if any.
-        split: Option<u64>,
+        /// Where "before" ends (a fault marked by the user) and the calibration segment, if any.
+        plan: RecordedPlan,
     },
     /// Recorded data borrowed from the caller (the Python binding's arrays, not copied).
     Borrowed {
@@ -40,8 +42,8 @@ pub enum Input<'a> {
         data: RecordedSlice<'a>,
         /// Labels and units of its input and output columns.
         signals: Signals,
-        /// The sample splitting "before" and "after", if any.
-        split: Option<u64>,
+        /// Where "before" ends and the calibration segment, if any.
+        plan: RecordedPlan,
     },
 }
 
@@ -128,10 +130,28 @@ pub fn run_observed<S: Observer>(
 ) -> Result<(RunResult, S), AppError> {
     control.check()?;
     let simulated = matches!(input, Input::Simulated);
+    // Recorded data calibrates on its own fault-free segment, if the user marked one.
+    let segment = match &input {
+        Input::Simulated => None,
+        Input::Recorded { data, plan, .. } => plan.calibrate.map(|p| {
+            let view = RecordedSlice {
+                dt: data.dt,
+                u: &data.u,
+                y: &data.y,
+            };
+            (p, view)
+        }),
+        Input::Borrowed { data, plan, .. } => plan.calibrate.map(|p| (p, *data)),
+    }
+    .map(|(p, mut view)| {
+        let steps = view.len() as u64;
+        calibrate_on_segment(exp, &mut view, steps, &p, control).map(|c| (p, c))
+    })
+    .transpose()?;
     let cal = if simulated {
         calibrate_with(exp, &progress, control)?
     } else {
-        None
+        segment.as_ref().map(|(_, c)| c.bounds.clone())
     };
     control.check()?;
     let n = exp.tests.len();
@@ -151,18 +171,18 @@ pub fn run_observed<S: Observer>(
             Input::Recorded {
                 data,
                 signals,
-                split,
+                plan,
             } => {
                 let n = data.u.len() as u64;
-                (Box::new(data), n, split, signals)
+                (Box::new(data), n, plan.split, signals)
             }
             Input::Borrowed {
                 data,
                 signals,
-                split,
+                plan,
             } => {
                 let n = data.len() as u64;
-                (Box::new(data), n, split, signals)
+                (Box::new(data), n, plan.split, signals)
             }
         };
     let dt = src.dt();
@@ -186,20 +206,25 @@ pub fn run_observed<S: Observer>(
     let mut prog = ProgressObserver(progress.bar(steps, "run"));
     let numerics = |e: AppError| if simulated { exp.blame_numerics(e) } else { e };
     let mut ctl = control.observer();
-    det.run(
-        src.as_mut(),
-        steps,
-        &mut [
-            &mut traj,
-            &mut means,
-            &mut excitation,
-            &mut tracker,
-            &mut series,
-            &mut prog,
-            &mut ctl,
-        ],
-    )
-    .map_err(numerics)?;
+    let mut held_out = segment
+        .as_ref()
+        .map(|(p, c)| HeldOutTracker::new(exp.monitor_start, split, p, c, twins.clone()))
+        .transpose()?;
+    let mut observers: Vec<&mut dyn Observer> = vec![
+        &mut traj,
+        &mut means,
+        &mut excitation,
+        &mut tracker,
+        &mut series,
+        &mut prog,
+        &mut ctl,
+    ];
+    if let Some(h) = held_out.as_mut() {
+        observers.push(h);
+    }
+    det.run(src.as_mut(), steps, &mut observers)
+        .map_err(numerics)?;
+    drop(observers);
     prog.0.finish_and_clear();
 
     let physical = |w: usize| -> Result<Vec<f64>, String> {
@@ -235,7 +260,7 @@ pub fn run_observed<S: Observer>(
         dt,
         identifiability: Some(excitation.finish(n_theta)),
     };
-    let summary = RunSummary::new(
+    let mut summary = RunSummary::new(
         &facts,
         exp.band,
         plugins_used(exp),
@@ -250,6 +275,9 @@ pub fn run_observed<S: Observer>(
         det.missing(),
         scenario_json(exp),
     );
+    if let (Some(h), Some((p, c))) = (held_out, segment.as_ref()) {
+        summary.calibration_segment = Some(h.finish(p, c, &names, dt)?);
+    }
     let labels = FigureLabels {
         model_units: exp.model_units.clone(),
         tests: exp

@@ -75,6 +75,8 @@ pub struct ScenarioFile {
     pub tests: TestsSection,
     /// `[report]`: estimate windows and the isolation band.
     pub report: ReportSection,
+    /// `[recorded]`: how `fdi estimate` treats recorded data (fault mark, calibration segment).
+    pub recorded: RecordedSection,
     /// `[sweep]`: swept keys of a Monte Carlo study.
     pub sweep: Option<SweepSection>,
 }
@@ -397,6 +399,40 @@ impl Default for TestsSection {
             calibration_target: default_cal_target(),
             calibration_rate: default_cal_rate(),
             tables: BTreeMap::new(),
+        }
+    }
+}
+
+/// `[recorded]`: read by `fdi estimate` only (`--fault-at` and `--calibrate-on` override it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordedSection {
+    /// Time of the first faulty sample, s (none: the recording has no fault).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault_at: Option<f64>,
+    /// A fault-free segment `[start, end)`, s, to take the thresholds from (block bootstrap).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibrate_on: Option<[f64; 2]>,
+    /// Bootstrap resamples of the segment calibration.
+    pub resamples: u32,
+    /// Confidence level of its intervals.
+    pub confidence: f64,
+    /// Block length in samples (none: the Politis–White rule, per test).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub block_length: Option<u64>,
+    /// Seed of the bootstrap's generator.
+    pub seed: u64,
+}
+
+impl Default for RecordedSection {
+    fn default() -> Self {
+        RecordedSection {
+            fault_at: None,
+            calibrate_on: None,
+            resamples: 1000,
+            confidence: 0.95,
+            block_length: None,
+            seed: 1,
         }
     }
 }

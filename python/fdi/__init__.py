@@ -244,6 +244,8 @@ def estimate(
     nan: str = "error",
     *,
     progress: Progress = False,
+    fault_at: Optional[float] = None,
+    calibrate_on: Optional[Tuple[float, float]] = None,
 ) -> Run:
     """The structure, estimator and residual tests on recorded data (``fdi estimate``), bit for bit.
 
@@ -252,7 +254,11 @@ def estimate(
     period ``dt`` (s) or a time array ``t`` (strictly increasing, uniform to 1e-6 relative).
     ``config`` supplies the plant / structure / estimator / tests / report settings (its ``[fault]``
     onset, if any, marks where "before" ends). ``nan="skip"`` marks samples with a NaN or inf
-    missing; the default refuses them (:class:`DataError` with ``sample``).
+    missing; the default refuses them (:class:`DataError` with ``sample``). Recorded data has no
+    fault unless one is marked: ``fault_at`` (s, ``--fault-at``), ``[recorded] fault_at`` or the
+    config's ``[fault]`` onset. ``calibrate_on=(t0, t1)`` (``--calibrate-on T0..T1``) takes the
+    thresholds from that fault-free segment by a block bootstrap and checks them on the rest
+    (``summary["calibration_segment"]``; docs/recorded-data.md).
     """
     names = (
         str(getattr(u, "name", None) or "u"),
@@ -267,7 +273,18 @@ def estimate(
         "estimate",
         progress,
         lambda cb: _fdi.estimate(
-            ua, ya, dt=dt, t=ta, config=cfg, nan=nan, names=names, progress=cb
+            ua,
+            ya,
+            dt=dt,
+            t=ta,
+            config=cfg,
+            nan=nan,
+            names=names,
+            progress=cb,
+            fault_at=None if fault_at is None else float(fault_at),
+            calibrate_on=None
+            if calibrate_on is None
+            else (float(calibrate_on[0]), float(calibrate_on[1])),
         ),
     )
     return Run(json.loads(summary), _columns(table))

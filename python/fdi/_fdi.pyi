@@ -46,6 +46,8 @@ def estimate(
     nan: str = "error",
     names: Tuple[str, str] = ("u", "y"),
     progress: _Progress = None,
+    fault_at: Optional[float] = None,
+    calibrate_on: Optional[Tuple[float, float]] = None,
 ) -> Tuple[str, _Table]: ...
 def montecarlo(
     scenario: ScenarioDoc,

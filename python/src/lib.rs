@@ -453,7 +453,7 @@ fn run<'py>(
 
 /// `fdi estimate` on arrays (contiguous float64, not copied): returns (summary JSON, table).
 #[pyfunction]
-#[pyo3(signature = (u, y, dt=None, t=None, config=None, nan="error", names=("u".to_string(), "y".to_string()), progress=None))]
+#[pyo3(signature = (u, y, dt=None, t=None, config=None, nan="error", names=("u".to_string(), "y".to_string()), progress=None, fault_at=None, calibrate_on=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate<'py>(
     py: Python<'py>,
@@ -465,6 +465,8 @@ fn estimate<'py>(
     nan: &str,
     names: (String, String),
     progress: Option<Py<PyAny>>,
+    fault_at: Option<f64>,
+    calibrate_on: Option<(f64, f64)>,
 ) -> PyResult<(String, Bound<'py, PyTuple>)> {
     let nan = match nan {
         "error" => NanPolicy::Error,
@@ -509,6 +511,10 @@ fn estimate<'py>(
             sc.as_ref(),
             nan,
             (&names.0, &names.1),
+            &fdi::recorded::Marks {
+                fault_at,
+                calibrate_on,
+            },
             &control,
         )
     })?;

@@ -104,6 +104,22 @@ def test_estimate_skip_is_fdi_estimate_nan_skip(fdi_bin, short_toml, tmp_path, r
     assert_trajectory(run, out / "trajectory.csv")
 
 
+def test_estimate_marks_are_the_flags(fdi_bin, short_toml, tmp_path, recording):
+    """fault_at= and calibrate_on= are --fault-at and --calibrate-on, bit for bit."""
+    t, u, y = recording
+    data = tmp_path / "rec.csv"
+    write_recording(data, t, u, y)
+    out = tmp_path / "cli"
+    cli(fdi_bin, "estimate", "--data", data, "--input", "dv", "--output", "y", "--dt", "1e-4",
+        "--fault-at", "0.22", "--calibrate-on", "0.15..0.2", "--config", short_toml,
+        "--out", out, "--quiet")
+    run = fdi.estimate(u, y, dt=1e-4, config=short_toml, fault_at=0.22, calibrate_on=(0.15, 0.2))
+    assert run.summary == json.loads((out / "summary.json").read_text())
+    seg = run.summary["calibration_segment"]
+    assert seg["samples"] == 500 and set(seg["tests"]) == {"chi2", "fisher", "student"}
+    assert_trajectory(run, out / "trajectory.csv")
+
+
 STUDY_FILES = ["runs.csv", "summary.json", "shard.json"]
 
 

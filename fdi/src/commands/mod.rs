@@ -214,6 +214,8 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 nan,
                 quiet,
                 force,
+                fault_at,
+                calibrate_on,
                 ..
             } => study::estimate(
                 reg,
@@ -228,6 +230,10 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     nan,
                     quiet,
                     force,
+                    marks: crate::recorded::Marks {
+                        fault_at,
+                        calibrate_on,
+                    },
                 },
             ),
             Command::Montecarlo {
@@ -380,8 +386,11 @@ pub enum Command {
     #[command(
         after_help = "Example:\n  fdi estimate --data rec.csv --input dv --output y --time t --out out/rec\n\n\
         The scenario file given with --config supplies [plant] (for its identification and physical \
-        map), [structure], [estimator], [tests] and [report]; its [fault] onset (if any) marks where \
-        'before' ends in the report."
+        map), [structure], [estimator], [tests], [report] and [recorded]. Recorded data has no fault \
+        unless one is marked (--fault-at, [recorded] fault_at, or the config's [fault] onset); \
+        without one, alarm rates count the whole monitored part.\n\n\
+        Thresholds from a fault-free part of the recording (block bootstrap, see docs/recorded-data.md):\n  \
+        fdi estimate --data rec.csv --input dv --output y --time t --calibrate-on 1.0..2.0 --out out/rec"
     )]
     Estimate {
         /// CSV file with a header line.
@@ -413,6 +422,13 @@ pub enum Command {
         /// What to do with NaN/inf/empty cells.
         #[arg(long, value_enum, default_value = "error")]
         nan: NanPolicy,
+        /// Time of the first faulty sample, s ("before" ends there; default: no fault).
+        #[arg(long, allow_hyphen_values = true)]
+        fault_at: Option<f64>,
+        /// Fault-free segment START..END (s) to take the thresholds from by a block bootstrap;
+        /// the rest of the monitored part checks them.
+        #[arg(long, value_name = "T0..T1", value_parser = crate::recorded::parse_segment, allow_hyphen_values = true)]
+        calibrate_on: Option<(f64, f64)>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,

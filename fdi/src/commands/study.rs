@@ -36,6 +36,8 @@ pub struct EstimateArgs {
     pub quiet: bool,
     /// Write into a non-empty folder without fdi outputs.
     pub force: bool,
+    /// `--fault-at` and `--calibrate-on`.
+    pub marks: recorded::Marks,
 }
 
 /// `fdi estimate`: the structure, estimator and tests on recorded data.
@@ -56,15 +58,15 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
     };
     // The one set-up of recorded runs (the Python binding's too): no fault unless marked, no
     // calibration, the record long enough for the windows.
-    let exp = crate::api::estimate_experiment(
+    let (exp, plan) = crate::api::estimate_experiment(
         reg,
         sc.as_ref(),
         loaded.data.dt,
         loaded.data.u.len(),
         &a.data.display().to_string(),
         &dt_from,
+        &a.marks,
     )?;
-    let split = exp.fault_sample;
     let missing = loaded.missing;
     let signals = Signals {
         input: Label::new(format!("input {}", a.input), "-"),
@@ -75,7 +77,7 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
         Input::Recorded {
             data: loaded.data,
             signals,
-            split,
+            plan,
         },
         &a.out,
         Progress::new(a.quiet),

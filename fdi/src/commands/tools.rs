@@ -114,6 +114,12 @@ pub fn finish_run(o: &RunOutcome, quiet: bool) -> Result<(), AppError> {
             crate::error::shorten(r)
         );
     }
+    if let Some(seg) = &o.summary.calibration_segment {
+        // Also under --quiet: the calibrated rates do not hold on the rest of the recording.
+        for w in &seg.warnings {
+            eprintln!("warning: {}", crate::error::shorten(w));
+        }
+    }
     if !quiet {
         print(&o.summary.table())?;
         print(&format!("outputs in {}\n", o.out.display()))?;

@@ -7,6 +7,7 @@
 
 pub mod figures;
 pub mod identifiability;
+pub mod segment;
 
 pub use identifiability::Identifiability;
 
@@ -18,8 +19,9 @@ use fdi_tests::isolate::{IsolationConfig, IsolationRule, PhysicalEstimate, isola
 use fdi_tests::metrics::RunOutcome;
 use fdi_traits::{Bounds, GuardCounters};
 
-/// Version of the `summary.json` layout of a run (2: plug-in registry, typed).
-pub const RUN_SCHEMA_VERSION: u32 = 2;
+/// Version of the `summary.json` layout of a run (2: plug-in registry, typed; 3: `detected` is
+/// `null` without a fault, `calibration_segment` of recorded runs).
+pub const RUN_SCHEMA_VERSION: u32 = 3;
 
 /// The paper's reported relative change of a1 and b0 (= 1 − 1/1.9).
 pub const PAPER_RELATIVE_CHANGE: f64 = 0.47;
@@ -146,8 +148,9 @@ pub struct TestReport {
     pub monitored_samples_before_fault: u64,
     /// Delay of the first alarm within the horizon after the fault, s.
     pub first_alarm_after_fault_s: Option<f64>,
-    /// An alarm within the horizon after the fault.
-    pub detected: bool,
+    /// An alarm within the horizon after the fault (`null`: no fault, nothing to detect; then
+    /// `false_alarm_rate` is the alarm rate over the whole monitored part).
+    pub detected: Option<bool>,
     /// The calibrated region.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub threshold_calibrated: Option<Region>,
@@ -157,7 +160,7 @@ pub struct TestReport {
     /// Delay with the calibrated threshold, s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub first_alarm_after_fault_s_calibrated: Option<Option<f64>>,
-    /// Detection with the calibrated threshold.
+    /// Detection with the calibrated threshold (absent without a calibration or without a fault).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub detected_calibrated: Option<bool>,
 }
@@ -219,6 +222,10 @@ pub struct RunSummary {
     /// The calibration, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CalibrationReport>,
+    /// Recorded data: the thresholds from a fault-free segment and their held-out check
+    /// (`fdi estimate --calibrate-on`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_segment: Option<segment::SegmentReport>,
     /// The estimator's guard counters.
     pub estimator_counters: Counters,
     /// Samples marked missing.
@@ -414,12 +421,13 @@ impl RunSummary {
                         false_alarms: o.false_alarms,
                         monitored_samples_before_fault: o.trials,
                         first_alarm_after_fault_s: delay(o, fault, f.dt),
-                        detected: fault.is_some() && o.detection_delay.is_some(),
+                        detected: fault.map(|_| o.detection_delay.is_some()),
                         threshold_calibrated: t.calibrated.map(Region::from),
                         false_alarm_rate_calibrated: c.map(|c| Num(rate(c))),
                         first_alarm_after_fault_s_calibrated: c.map(|c| delay(c, fault, f.dt)),
                         detected_calibrated: c
-                            .map(|c| fault.is_some() && c.detection_delay.is_some()),
+                            .filter(|_| fault.is_some())
+                            .map(|c| c.detection_delay.is_some()),
                     },
                 )
             })
@@ -438,6 +446,7 @@ impl RunSummary {
             isolation_band: band,
             tests,
             calibration,
+            calibration_segment: None,
             estimator_counters: counters.into(),
             missing_samples: missing,
             identifiability: f.identifiability.clone(),
@@ -508,11 +517,6 @@ impl RunSummary {
             }
         }
         if !self.tests.is_empty() {
-            s.push_str("\ntest        FA rate (nominal)  delay s (nominal)  FA rate (calibrated)  delay s (calibrated)\n");
-            let d = |v: Option<f64>| match v {
-                Some(x) => format!("{x:.4}"),
-                None => "not detected".into(),
-            };
             let fa = |v: f64| {
                 if v.is_finite() {
                     format!("{v:.4}")
@@ -520,23 +524,50 @@ impl RunSummary {
                     "no samples".into()
                 }
             };
-            for (name, t) in &self.tests {
-                let cal = match (
-                    t.false_alarm_rate_calibrated,
-                    t.first_alarm_after_fault_s_calibrated,
-                ) {
-                    (Some(r), Some(dl)) => (fa(r.0), d(dl)),
-                    _ => ("-".into(), "-".into()),
+            if self.fault_time_s.is_none() {
+                // No fault marked: every monitored sample is a trial, and there is no delay.
+                s.push_str("\nno fault marked: alarm rates over the monitored part (from tests.reference_end to the end)\n");
+                s.push_str("test        samples   alarm rate (nominal)  alarm rate (calibrated)\n");
+                for (name, t) in &self.tests {
+                    let cal = t
+                        .false_alarm_rate_calibrated
+                        .map(|r| fa(r.0))
+                        .unwrap_or_else(|| "-".into());
+                    s.push_str(&format!(
+                        "{:<10}  {:<8}  {:<20}  {}\n",
+                        name,
+                        t.monitored_samples_before_fault,
+                        fa(t.false_alarm_rate.0),
+                        cal
+                    ));
+                }
+            } else {
+                s.push_str("\ntest        FA rate (nominal)  delay s (nominal)  FA rate (calibrated)  delay s (calibrated)\n");
+                let d = |v: Option<f64>| match v {
+                    Some(x) => format!("{x:.4}"),
+                    None => "not detected".into(),
                 };
-                s.push_str(&format!(
-                    "{:<10}  {:<17}  {:<17}  {:<20}  {}\n",
-                    name,
-                    fa(t.false_alarm_rate.0),
-                    d(t.first_alarm_after_fault_s),
-                    cal.0,
-                    cal.1
-                ));
+                for (name, t) in &self.tests {
+                    let cal = match (
+                        t.false_alarm_rate_calibrated,
+                        t.first_alarm_after_fault_s_calibrated,
+                    ) {
+                        (Some(r), Some(dl)) => (fa(r.0), d(dl)),
+                        _ => ("-".into(), "-".into()),
+                    };
+                    s.push_str(&format!(
+                        "{:<10}  {:<17}  {:<17}  {:<20}  {}\n",
+                        name,
+                        fa(t.false_alarm_rate.0),
+                        d(t.first_alarm_after_fault_s),
+                        cal.0,
+                        cal.1
+                    ));
+                }
             }
+        }
+        if let Some(seg) = &self.calibration_segment {
+            s.push_str(&seg.table());
         }
         s
     }
