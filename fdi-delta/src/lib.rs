@@ -12,6 +12,7 @@
 //! | [`svf`] | state-variable filters (δ + η)ⁿ in delta, shift and direct-form realisations |
 //! | [`structure`] | plant-agnostic model structures `SecondOrder` (with prefilter: `paper2`), `Full3` (+ offset), the combinator `Mapped` (structure + a plant's physical map), P(0) scaling |
 //! | [`sensitivity`] | continuous poles of discrete denominators, coefficient-rounding pole errors |
+//! | [`validate`] | model validation on held-out data: one-step prediction and simulation through any structure's regression, MATLAB `compare`'s NRMSE fit |
 //!
 //! End to end: noise-free data from the δ-domain model (δ² + a1δ + a0)·y = b0·v1,
 //! v1 = u/(δ + 1/Tm), satisfies the `paper2` regression y(k) = φ(k)ᵀθ exactly (SPEC 3.2; `paper2`
@@ -89,6 +90,7 @@ pub mod ss;
 pub mod structure;
 pub mod svf;
 pub mod tf;
+pub mod validate;
 pub mod zoh;
 
 pub use discretize::{Discretized, discretize_zoh};

@@ -128,6 +128,12 @@ where
     /// Physical parameters of a θ given as f64 values (e.g. a window mean of θ̂), through the
     /// structure's map; errors if its length is wrong or the map fails.
     pub fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError> {
+        let v = self.theta_of(theta)?;
+        Ok(self.model.physical_named(&v)?.values)
+    }
+
+    /// θ given as f64 values in the detector's scalar and dimension.
+    pub fn theta_of(&self, theta: &[f64]) -> Result<PVec<M::T, M::Np>, FdiError> {
         let (np, _) = self.est.theta().shape_generic();
         if theta.len() != self.est.theta().len() {
             return Err(FdiError::DimensionMismatch {
@@ -136,12 +142,11 @@ where
                 found: theta.len(),
             });
         }
-        let v = PVec::<M::T, M::Np>::from_iterator_generic(
+        Ok(PVec::<M::T, M::Np>::from_iterator_generic(
             np,
             nalgebra::U1,
             theta.iter().map(|x| M::T::lit(*x)),
-        );
-        Ok(self.model.physical_named(&v)?.values)
+        ))
     }
 
     /// Samples seen as missing so far.

@@ -124,6 +124,17 @@ pub trait RunDetector {
     ) -> Result<(), AppError>;
     /// Physical parameters of θ given as f64 values (e.g. a window mean of θ̂).
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError>;
+    /// The structure at θ (f64 values) predicting `y[start..]` one step ahead and simulating it
+    /// from `u` ([`fdi_delta::validate::predict`]).
+    fn predict(
+        &self,
+        theta: &[f64],
+        u: &[f64],
+        y: &[f64],
+        start: usize,
+        scale: f64,
+        limit: f64,
+    ) -> Result<fdi_delta::validate::Predictions, FdiError>;
     /// The estimator's guard counters.
     fn counters(&self) -> GuardCounters;
     /// Samples seen as missing.
@@ -184,6 +195,18 @@ where
     }
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError> {
         Detector::physical_of(self, theta)
+    }
+    fn predict(
+        &self,
+        theta: &[f64],
+        u: &[f64],
+        y: &[f64],
+        start: usize,
+        scale: f64,
+        limit: f64,
+    ) -> Result<fdi_delta::validate::Predictions, FdiError> {
+        let v = self.theta_of(theta)?;
+        fdi_delta::validate::predict(self.model(), &v, u, y, start, scale, limit)
     }
     fn counters(&self) -> GuardCounters {
         Detector::counters(self)

@@ -47,17 +47,19 @@ pub struct Loaded {
 /// beyond 1e100 is refused with its line and column (rescale the column instead).
 pub const MAX_MAGNITUDE: f64 = 1e100;
 
-/// What the user marks on a recording from the command line (`--fault-at`, `--calibrate-on`);
-/// each overrides the `[recorded]` key of the same name.
+/// What the user marks on a recording from the command line (`--fault-at`, `--calibrate-on`,
+/// `--validate-on`); each overrides the `[recorded]` key of the same name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Marks {
     /// Time of the first faulty sample, s.
     pub fault_at: Option<f64>,
     /// Fault-free calibration segment `[start, end)`, s.
     pub calibrate_on: Option<(f64, f64)>,
+    /// Held-out model validation segment `[start, end)`, s.
+    pub validate_on: Option<(f64, f64)>,
 }
 
-/// Parses `T0..T1` (seconds) as `--calibrate-on` takes it.
+/// Parses `T0..T1` (seconds) as `--calibrate-on` and `--validate-on` take it.
 pub fn parse_segment(s: &str) -> Result<(f64, f64), String> {
     let (a, b) = s.split_once("..").ok_or_else(|| {
         format!("`{s}`: give the segment as START..END in seconds, e.g. 1.0..2.5")
@@ -91,6 +93,9 @@ pub struct RecordedPlan {
     pub split: Option<u64>,
     /// The calibration segment, if any.
     pub calibrate: Option<SegmentPlan>,
+    /// The model validation segment `[start, end)` (samples) and the window `[start, end)` whose
+    /// mean θ̂ is the validated model (the report's estimate window ending at the segment).
+    pub validate: Option<((u64, u64), (u64, u64))>,
 }
 
 impl RecordedPlan {
@@ -123,6 +128,40 @@ impl RecordedPlan {
             }
         };
         let sample = |t: f64| (t / dt).round() as u64;
+        let validate = match (marks.validate_on, rec.validate_on) {
+            (None, None) => None,
+            (f, c) => {
+                let flag = f.is_some();
+                let (t0, t1) = f.or(c.map(|[a, b]| (a, b))).unwrap_or_default();
+                let bad = |r: String| blame(flag, "--validate-on", "recorded.validate_on", r);
+                if !(t0.is_finite() && t1.is_finite() && t0 < t1 && t0 >= 0.0) {
+                    return Err(bad(format!(
+                        "[{t0}, {t1}) s is not a segment: give finite times 0 ≤ start < end in s"
+                    )));
+                }
+                let (k0, k1) = (sample(t0), sample(t1));
+                if k1 > n {
+                    return Err(bad(format!(
+                        "the segment ends at {t1} s, after the end of {data} ({n} samples, {end_s} s)"
+                    )));
+                }
+                if k1 < k0 + 2 {
+                    return Err(bad(format!(
+                        "[{t0}, {t1}) s holds fewer than 2 samples at dt = {dt} s"
+                    )));
+                }
+                let win = exp.estimate_window;
+                let need = (exp.monitor_start).max(win);
+                if k0 < need {
+                    return Err(bad(format!(
+                        "the segment starts at {t0} s, before a model to validate exists: the model is the mean θ̂ over the report.estimate_window = {} s before the segment, after the reference window (tests.reference_end = {ref_end} s); start it at {} s or later",
+                        exp.file.report.estimate_window,
+                        need as f64 * dt
+                    )));
+                }
+                Some(((k0, k1), (k0 - win, k0)))
+            }
+        };
         let split = match (marks.fault_at, rec.fault_at) {
             (None, None) => exp.fault_sample,
             (f, c) => {
@@ -158,6 +197,7 @@ impl RecordedPlan {
             return Ok(RecordedPlan {
                 split,
                 calibrate: None,
+                validate,
             });
         };
         let bad = |r: String| blame(flag, "--calibrate-on", "recorded.calibrate_on", r);
@@ -241,6 +281,7 @@ impl RecordedPlan {
         };
         Ok(RecordedPlan {
             split,
+            validate,
             calibrate: Some(SegmentPlan {
                 start: k0,
                 end: k1,

@@ -20,6 +20,7 @@ use crate::registry::Signals;
 use crate::report::figures::{FigureLabels, figures};
 use crate::report::identifiability::ExcitationObserver;
 use crate::report::segment::HeldOutTracker;
+use crate::report::validation::{ValidationReport, ValidationSeries};
 use crate::report::{CalibrationReport, PluginsUsed, RunFacts, RunSummary, TestFacts};
 use crate::sim::{RunKind, SimSource};
 
@@ -97,6 +98,8 @@ pub struct RunResult {
     pub facts: RunFacts,
     /// Labels of the figures.
     pub labels: FigureLabels,
+    /// The model validation's series (recorded data with a validation segment).
+    pub validation: Option<ValidationSeries>,
 }
 
 /// What a run's trajectory holds, per sample (the columns of `trajectory.csv`): given to the sink
@@ -160,31 +163,33 @@ pub fn run_observed<S: Observer>(
     let names: Vec<String> = det.test_names()[..n].to_vec();
     let info = exp.info().clone();
     let n_theta = exp.n_params();
-    let (mut src, steps, split, signals): (Box<dyn Source + '_>, u64, Option<u64>, Signals) =
-        match input {
-            Input::Simulated => (
-                Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
-                exp.steps,
-                exp.fault_sample,
-                exp.signals.clone(),
-            ),
-            Input::Recorded {
-                data,
-                signals,
-                plan,
-            } => {
-                let n = data.u.len() as u64;
-                (Box::new(data), n, plan.split, signals)
-            }
-            Input::Borrowed {
-                data,
-                signals,
-                plan,
-            } => {
-                let n = data.len() as u64;
-                (Box::new(data), n, plan.split, signals)
-            }
-        };
+    // Recorded data is read through one borrowed view, which the model validation reads again
+    // after the run.
+    let plan = match &input {
+        Input::Simulated => RecordedPlan::default(),
+        Input::Recorded { plan, .. } | Input::Borrowed { plan, .. } => *plan,
+    };
+    let (owned, borrowed, signals) = match input {
+        Input::Simulated => (None, None, exp.signals.clone()),
+        Input::Recorded { data, signals, .. } => (Some(data), None, signals),
+        Input::Borrowed { data, signals, .. } => (None, Some(data), signals),
+    };
+    let view: Option<RecordedSlice<'_>> = owned
+        .as_ref()
+        .map(|d| RecordedSlice {
+            dt: d.dt,
+            u: &d.u,
+            y: &d.y,
+        })
+        .or(borrowed);
+    let (mut src, steps, split): (Box<dyn Source + '_>, u64, Option<u64>) = match view {
+        None => (
+            Box::new(SimSource::new(exp, 0, RunKind::Fault)?),
+            exp.steps,
+            exp.fault_sample,
+        ),
+        Some(v) => (Box::new(v), v.len() as u64, plan.split),
+    };
     let dt = src.dt();
     let win = exp.estimate_window;
     let split = split.filter(|&s| s < steps);
@@ -206,6 +211,10 @@ pub fn run_observed<S: Observer>(
     let mut prog = ProgressObserver(progress.bar(steps, "run"));
     let numerics = |e: AppError| if simulated { exp.blame_numerics(e) } else { e };
     let mut ctl = control.observer();
+    // The validated model: the mean θ̂ over the window before the validation segment.
+    let mut model_window = plan
+        .validate
+        .map(|(_, w)| WindowMeans::new(w, w, n_theta, info.model_names.len()));
     let mut held_out = segment
         .as_ref()
         .map(|(p, c)| HeldOutTracker::new(exp.monitor_start, split, p, c, twins.clone()))
@@ -221,6 +230,9 @@ pub fn run_observed<S: Observer>(
     ];
     if let Some(h) = held_out.as_mut() {
         observers.push(h);
+    }
+    if let Some(m) = model_window.as_mut() {
+        observers.push(m);
     }
     det.run(src.as_mut(), steps, &mut observers)
         .map_err(numerics)?;
@@ -278,6 +290,48 @@ pub fn run_observed<S: Observer>(
     if let (Some(h), Some((p, c))) = (held_out, segment.as_ref()) {
         summary.calibration_segment = Some(h.finish(p, c, &names, dt)?);
     }
+    let mut validation = None;
+    if let (Some(((k0, k1), w)), Some(m), Some(v)) = (plan.validate, model_window, view) {
+        let (k0, k1) = (k0 as usize, k1 as usize);
+        let theta = m.theta_mean(0).ok_or_else(|| AppError::Input {
+            file: "the recording".into(),
+            message: format!(
+                "no valid sample in the model window [{}, {}) s before the validation segment",
+                w.0 as f64 * dt,
+                w.1 as f64 * dt
+            ),
+        })?;
+        let seg = &v.y[k0..k1];
+        let mean = seg.iter().sum::<f64>() / seg.len() as f64;
+        let sd = (seg.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / seg.len() as f64).sqrt();
+        let scale = if sd > 0.0 { sd } else { mean.abs().max(1.0) };
+        let peak = seg.iter().fold(0.0f64, |a, y| a.max(y.abs()));
+        let limit = crate::report::validation::DIVERGED * peak.max(scale);
+        let p = det
+            .predict(&theta, &v.u[..k1], &v.y[..k1], k0, scale, limit)
+            .map_err(|e| AppError::Input {
+                file: "the recording".into(),
+                message: format!(
+                    "model validation on [{}, {}) s: {e}",
+                    k0 as f64 * dt,
+                    k1 as f64 * dt
+                ),
+            })?;
+        let model = m.model_mean(0).map(|v| {
+            info.model_names
+                .iter()
+                .zip(v)
+                .map(|(n, x)| (n.to_string(), crate::report::Num(x)))
+                .collect()
+        });
+        let r = ValidationReport::new((k0 as u64, k1 as u64), w, dt, model, seg, &p);
+        summary.validation = Some(r);
+        validation = Some(ValidationSeries {
+            t: (k0..k1).map(|k| k as f64 * dt).collect(),
+            y: seg.to_vec(),
+            predictions: p,
+        });
+    }
     let labels = FigureLabels {
         model_units: exp.model_units.clone(),
         tests: exp
@@ -293,6 +347,7 @@ pub fn run_observed<S: Observer>(
             series,
             facts,
             labels,
+            validation,
         },
         traj,
     ))
@@ -335,6 +390,9 @@ pub fn run_experiment(
         .map_err(|e| AppError::Internal(format!("summary.json: {e}")))?;
     staged.write("summary.json", doc.as_bytes())?;
     figures(&staged.path(""), &r.series, &r.facts, &r.labels)?;
+    if let (Some(v), Some(rep)) = (&r.validation, &r.summary.validation) {
+        crate::report::validation::figure(&staged.path(""), v, rep, &r.labels.signals)?;
+    }
     let out = staged.commit()?;
     Ok(RunOutcome {
         summary: r.summary,

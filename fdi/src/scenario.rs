@@ -403,7 +403,8 @@ impl Default for TestsSection {
     }
 }
 
-/// `[recorded]`: read by `fdi estimate` only (`--fault-at` and `--calibrate-on` override it).
+/// `[recorded]`: read by `fdi estimate` only (`--fault-at`, `--calibrate-on` and `--validate-on`
+/// override it).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RecordedSection {
@@ -413,6 +414,9 @@ pub struct RecordedSection {
     /// A fault-free segment `[start, end)`, s, to take the thresholds from (block bootstrap).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibrate_on: Option<[f64; 2]>,
+    /// A held-out segment `[start, end)`, s, to validate the identified model on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validate_on: Option<[f64; 2]>,
     /// Bootstrap resamples of the segment calibration.
     pub resamples: u32,
     /// Confidence level of its intervals.
@@ -429,6 +433,7 @@ impl Default for RecordedSection {
         RecordedSection {
             fault_at: None,
             calibrate_on: None,
+            validate_on: None,
             resamples: 1000,
             confidence: 0.95,
             block_length: None,

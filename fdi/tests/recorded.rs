@@ -301,3 +301,63 @@ fn segment_thresholds_hold_out_on_stationary_data_and_flag_an_unmarked_fault() {
         .expect("detected");
     assert!(d <= 0.1, "delay {d} s");
 }
+
+#[test]
+fn validation_on_a_held_out_segment() {
+    let dir = tempfile::tempdir().unwrap();
+    // A stable open-loop plant without noise: the identified model predicts and simulates the
+    // held-out output closely.
+    let sc = dir.path().join("dc.toml");
+    std::fs::write(
+        &sc,
+        "[run]\nduration = 4.0\ndt = 1e-3\n[plant]\nkind = \"dc_motor\"\n[fault]\n[noise]\nstd = 0.0\n[tests]\ncalibrate = false\n[excitation]\nchip_period = 0.05\n",
+    )
+    .unwrap();
+    let rec = dir.path().join("dc");
+    ok(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--out",
+        rec.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let data = rec.join("trajectory.csv");
+    let out = dir.path().join("e");
+    let (stdout, _) = ok(&estimate(&data, &sc, &out, &["--validate-on", "2.5..4.0"]));
+    assert!(stdout.contains("simulation fit"), "{stdout}");
+    let s = json(&out.join("summary.json"));
+    let v = &s["validation"];
+    assert_eq!(v["samples"], 1500);
+    assert_eq!(v["model_window_s"][1], 2.5);
+    assert!(v["one_step_fit_percent"].as_f64().unwrap() > 99.9, "{v}");
+    assert!(v["simulation_fit_percent"].as_f64().unwrap() > 90.0, "{v}");
+    assert!(out.join("validation.png").exists());
+
+    // The MLV is open-loop unstable: its simulation from the input alone diverges and is reported
+    // without a fit; the one-step fit remains.
+    let data = record(dir.path(), "ff", "");
+    let cfg = config(dir.path(), "validate_on = [1.5, 2.0]\n");
+    ok(&estimate(&data, &cfg, &out, &[]));
+    let v = &json(&out.join("summary.json"))["validation"];
+    assert!(v["simulation_fit_percent"].is_null(), "{v}");
+    assert!(
+        v["simulation_error"].as_str().unwrap().contains("diverged"),
+        "{v}"
+    );
+    assert!(v["one_step_fit_percent"].as_f64().unwrap() > 50.0, "{v}");
+
+    let cfg = config(dir.path(), "");
+    for (more, needle) in [
+        (
+            &["--validate-on", "0.4..1.0"][..],
+            "before a model to validate exists",
+        ),
+        (&["--validate-on", "1.0..2.5"], "after the end"),
+        (&["--validate-on", "1.0..1.0"], "not a segment"),
+    ] {
+        fails(
+            &estimate(&data, &cfg, &out, more),
+            &["--validate-on", needle],
+        );
+    }
+}

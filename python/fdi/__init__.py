@@ -246,6 +246,7 @@ def estimate(
     progress: Progress = False,
     fault_at: Optional[float] = None,
     calibrate_on: Optional[Tuple[float, float]] = None,
+    validate_on: Optional[Tuple[float, float]] = None,
 ) -> Run:
     """The structure, estimator and residual tests on recorded data (``fdi estimate``), bit for bit.
 
@@ -258,7 +259,9 @@ def estimate(
     fault unless one is marked: ``fault_at`` (s, ``--fault-at``), ``[recorded] fault_at`` or the
     config's ``[fault]`` onset. ``calibrate_on=(t0, t1)`` (``--calibrate-on T0..T1``) takes the
     thresholds from that fault-free segment by a block bootstrap and checks them on the rest
-    (``summary["calibration_segment"]``; docs/recorded-data.md).
+    (``summary["calibration_segment"]``); ``validate_on=(t0, t1)`` (``--validate-on``) scores
+    the identified model on that held-out segment (``summary["validation"]``: one-step and
+    simulation fit in per cent, as MATLAB's ``compare``). See docs/recorded-data.md.
     """
     names = (
         str(getattr(u, "name", None) or "u"),
@@ -285,6 +288,9 @@ def estimate(
             calibrate_on=None
             if calibrate_on is None
             else (float(calibrate_on[0]), float(calibrate_on[1])),
+            validate_on=None
+            if validate_on is None
+            else (float(validate_on[0]), float(validate_on[1])),
         ),
     )
     return Run(json.loads(summary), _columns(table))

@@ -48,6 +48,7 @@ def estimate(
     progress: _Progress = None,
     fault_at: Optional[float] = None,
     calibrate_on: Optional[Tuple[float, float]] = None,
+    validate_on: Optional[Tuple[float, float]] = None,
 ) -> Tuple[str, _Table]: ...
 def montecarlo(
     scenario: ScenarioDoc,

@@ -453,7 +453,7 @@ fn run<'py>(
 
 /// `fdi estimate` on arrays (contiguous float64, not copied): returns (summary JSON, table).
 #[pyfunction]
-#[pyo3(signature = (u, y, dt=None, t=None, config=None, nan="error", names=("u".to_string(), "y".to_string()), progress=None, fault_at=None, calibrate_on=None))]
+#[pyo3(signature = (u, y, dt=None, t=None, config=None, nan="error", names=("u".to_string(), "y".to_string()), progress=None, fault_at=None, calibrate_on=None, validate_on=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate<'py>(
     py: Python<'py>,
@@ -467,6 +467,7 @@ fn estimate<'py>(
     progress: Option<Py<PyAny>>,
     fault_at: Option<f64>,
     calibrate_on: Option<(f64, f64)>,
+    validate_on: Option<(f64, f64)>,
 ) -> PyResult<(String, Bound<'py, PyTuple>)> {
     let nan = match nan {
         "error" => NanPolicy::Error,
@@ -514,6 +515,7 @@ fn estimate<'py>(
             &fdi::recorded::Marks {
                 fault_at,
                 calibrate_on,
+                validate_on,
             },
             &control,
         )

@@ -111,12 +111,14 @@ def test_estimate_marks_are_the_flags(fdi_bin, short_toml, tmp_path, recording):
     write_recording(data, t, u, y)
     out = tmp_path / "cli"
     cli(fdi_bin, "estimate", "--data", data, "--input", "dv", "--output", "y", "--dt", "1e-4",
-        "--fault-at", "0.22", "--calibrate-on", "0.15..0.2", "--config", short_toml,
-        "--out", out, "--quiet")
-    run = fdi.estimate(u, y, dt=1e-4, config=short_toml, fault_at=0.22, calibrate_on=(0.15, 0.2))
+        "--fault-at", "0.22", "--calibrate-on", "0.15..0.2", "--validate-on", "0.25..0.3",
+        "--config", short_toml, "--out", out, "--quiet")
+    run = fdi.estimate(u, y, dt=1e-4, config=short_toml, fault_at=0.22, calibrate_on=(0.15, 0.2),
+                       validate_on=(0.25, 0.3))
     assert run.summary == json.loads((out / "summary.json").read_text())
     seg = run.summary["calibration_segment"]
     assert seg["samples"] == 500 and set(seg["tests"]) == {"chi2", "fisher", "student"}
+    assert run.summary["validation"]["samples"] == 500
     assert_trajectory(run, out / "trajectory.csv")
 
 

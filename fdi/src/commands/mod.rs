@@ -216,6 +216,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 force,
                 fault_at,
                 calibrate_on,
+                validate_on,
                 ..
             } => study::estimate(
                 reg,
@@ -233,6 +234,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     marks: crate::recorded::Marks {
                         fault_at,
                         calibrate_on,
+                        validate_on,
                     },
                 },
             ),
@@ -390,7 +392,9 @@ pub enum Command {
         unless one is marked (--fault-at, [recorded] fault_at, or the config's [fault] onset); \
         without one, alarm rates count the whole monitored part.\n\n\
         Thresholds from a fault-free part of the recording (block bootstrap, see docs/recorded-data.md):\n  \
-        fdi estimate --data rec.csv --input dv --output y --time t --calibrate-on 1.0..2.0 --out out/rec"
+        fdi estimate --data rec.csv --input dv --output y --time t --calibrate-on 1.0..2.0 --out out/rec\n\n\
+        Model validation on a held-out part (one-step and simulation fit, validation.png):\n  \
+        fdi estimate --data rec.csv --input dv --output y --time t --validate-on 2.0..3.0 --out out/rec"
     )]
     Estimate {
         /// CSV file with a header line.
@@ -429,6 +433,10 @@ pub enum Command {
         /// the rest of the monitored part checks them.
         #[arg(long, value_name = "T0..T1", value_parser = crate::recorded::parse_segment, allow_hyphen_values = true)]
         calibrate_on: Option<(f64, f64)>,
+        /// Held-out segment START..END (s) to validate the identified model on: one-step and
+        /// simulation fit in per cent (MATLAB compare), validation.png.
+        #[arg(long, value_name = "T0..T1", value_parser = crate::recorded::parse_segment, allow_hyphen_values = true)]
+        validate_on: Option<(f64, f64)>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,

@@ -8,6 +8,7 @@
 pub mod figures;
 pub mod identifiability;
 pub mod segment;
+pub mod validation;
 
 pub use identifiability::Identifiability;
 
@@ -20,7 +21,7 @@ use fdi_tests::metrics::RunOutcome;
 use fdi_traits::{Bounds, GuardCounters};
 
 /// Version of the `summary.json` layout of a run (2: plug-in registry, typed; 3: `detected` is
-/// `null` without a fault, `calibration_segment` of recorded runs).
+/// `null` without a fault, `calibration_segment` and `validation` of recorded runs).
 pub const RUN_SCHEMA_VERSION: u32 = 3;
 
 /// The paper's reported relative change of a1 and b0 (= 1 − 1/1.9).
@@ -226,6 +227,9 @@ pub struct RunSummary {
     /// (`fdi estimate --calibrate-on`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration_segment: Option<segment::SegmentReport>,
+    /// Recorded data: the identified model's fit on a held-out segment (`--validate-on`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation: Option<validation::ValidationReport>,
     /// The estimator's guard counters.
     pub estimator_counters: Counters,
     /// Samples marked missing.
@@ -447,6 +451,7 @@ impl RunSummary {
             tests,
             calibration,
             calibration_segment: None,
+            validation: None,
             estimator_counters: counters.into(),
             missing_samples: missing,
             identifiability: f.identifiability.clone(),
@@ -568,6 +573,9 @@ impl RunSummary {
         }
         if let Some(seg) = &self.calibration_segment {
             s.push_str(&seg.table());
+        }
+        if let Some(v) = &self.validation {
+            s.push_str(&v.table());
         }
         s
     }
