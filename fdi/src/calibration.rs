@@ -155,6 +155,10 @@ pub struct SegmentTest {
     pub lower: Option<QuantileInterval>,
     /// The upper bound's quantile and interval.
     pub upper: QuantileInterval,
+    /// The interval of the target: the segment's own alarm rate at the ends of the bounds'
+    /// bootstrap intervals (the widest region gives the low end, the narrowest the high end) —
+    /// the rates the calibration cannot tell from the target.
+    pub target_interval: (f64, f64),
 }
 
 /// Thresholds taken from one fault-free segment of a recording.
@@ -238,15 +242,38 @@ pub fn calibrate_on_segment(
         let r = block_bootstrap_quantiles(stats, &ps, &cfg).map_err(fail)?;
         let upper = r.quantiles[ps.len() - 1];
         let lower = lo.map(|_| r.quantiles[0]);
-        bounds.push(match lower {
-            Some(l) => Bounds::two_sided(l.estimate, upper.estimate),
-            None => Bounds::upper(upper.estimate),
-        });
+        let region = |lo: f64, hi: f64| match lower {
+            Some(_) => Bounds::two_sided(lo, hi),
+            None => Bounds::upper(hi),
+        };
+        let rate = |b: Bounds| {
+            let n = stats.iter().filter(|x| x.is_finite()).count();
+            let out = stats
+                .iter()
+                .filter(|x| x.is_finite() && !b.accepts(**x))
+                .count();
+            out as f64 / n.max(1) as f64
+        };
+        let (l, u) = (
+            lower
+                .map(|l| l.interval)
+                .unwrap_or(fdi_tests::metrics::Interval {
+                    low: f64::NEG_INFINITY,
+                    high: f64::NEG_INFINITY,
+                }),
+            upper.interval,
+        );
+        let target_interval = (rate(region(l.low, u.high)), rate(region(l.high, u.low)));
+        bounds.push(region(
+            lower.map(|l| l.estimate).unwrap_or(f64::NEG_INFINITY),
+            upper.estimate,
+        ));
         tests.push(SegmentTest {
             samples: r.samples,
             block_length: r.block_length,
             lower,
             upper,
+            target_interval,
         });
     }
     Ok(SegmentCalibration { bounds, tests })

@@ -251,7 +251,12 @@ fn segment_thresholds_hold_out_on_stationary_data_and_flag_an_unmarked_fault() {
         let rate = h["rate"].as_f64().unwrap();
         // Stationary data: the held-out rate is the target's, within its interval.
         assert!((rate - 0.1).abs() < 0.04, "{t}: held-out rate {rate}");
-        assert_eq!(h["target_in_interval"], true, "{t}: {h}");
+        assert_eq!(h["consistent"], true, "{t}: {h}");
+        let ti = &r["target_interval"];
+        assert!(
+            ti[0].as_f64().unwrap() < 0.1 && 0.1 < ti[1].as_f64().unwrap(),
+            "{t}: {ti}"
+        );
         assert!(
             r["block_length"].as_u64().unwrap() > 1,
             "{t}: dependent statistic"
@@ -282,7 +287,7 @@ fn segment_thresholds_hold_out_on_stationary_data_and_flag_an_unmarked_fault() {
     ));
     let s = json(&out.join("summary.json"));
     let h = &s["calibration_segment"]["tests"]["student"]["held_out"];
-    assert_eq!(h["target_in_interval"], false, "{h}");
+    assert_eq!(h["consistent"], false, "{h}");
     assert!(
         stderr.contains("warning: student: held-out alarm rate"),
         "{stderr}"
@@ -360,4 +365,33 @@ fn validation_on_a_held_out_segment() {
             &["--validate-on", needle],
         );
     }
+}
+
+/// The goal procedure of `examples/recorded/goal.sh` (held-out fault-free rate within [α/2, 2α] at
+/// α = 0.1 and 0.01; a 3σ sensor bias detected within 0.1 s at the calibrated thresholds) at a
+/// small size, on the white-noise stand-in of its realistic recording.
+#[test]
+fn the_goal_procedure_runs_on_a_small_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let o = Command::new("bash")
+        .arg(root.join("examples/recorded/goal.sh"))
+        .arg(root.join("examples/recorded/white.toml"))
+        .arg(dir.path())
+        .env("FDI", env!("CARGO_BIN_EXE_fdi"))
+        .env("CAL", "1.0..2.0")
+        .env("FAULT_AT", "2.5")
+        .output()
+        .expect("bash runs");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "goal.sh failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rows = stdout
+        .lines()
+        .filter(|l| l.contains("held-out") && l.ends_with(" ok"))
+        .count();
+    assert_eq!(rows, 6, "{stdout}");
 }

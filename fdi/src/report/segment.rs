@@ -1,7 +1,9 @@
 //! The `calibration_segment` block of a recorded run's `summary.json`: thresholds taken from one
 //! fault-free segment of the recording (`fdi estimate --calibrate-on`), their bootstrap intervals,
-//! and the alarm rate they give on the held-out rest of the recording, with its interval and a flag
-//! when the target rate lies outside it.
+//! and the alarm rate they give on the held-out rest of the recording, with its interval, and a flag
+//! when that interval misses the interval of the target (the rates the calibration cannot tell from
+//! the target, from the thresholds' own bootstrap intervals): both the calibration's and the
+//! held-out part's sampling errors are allowed for, so a flag means the residual changed.
 
 use std::collections::BTreeMap;
 
@@ -53,7 +55,7 @@ pub struct SegmentReport {
     pub held_out: String,
     /// Per residual test.
     pub tests: BTreeMap<String, SegmentTestReport>,
-    /// Tests whose held-out interval does not contain the target, in words.
+    /// Tests whose held-out interval misses the interval of the target, in words.
     pub warnings: Vec<String>,
 }
 
@@ -71,6 +73,9 @@ pub struct SegmentTestReport {
     pub lower_interval: Option<Span>,
     /// Bootstrap interval of the upper bound.
     pub upper_interval: Span,
+    /// The interval of the target: the segment's alarm rate at the ends of the bounds' bootstrap
+    /// intervals (widest region: low end; narrowest: high end).
+    pub target_interval: Span,
     /// The calibrated threshold on the held-out samples.
     pub held_out: HeldOut,
 }
@@ -90,8 +95,9 @@ pub struct HeldOut {
     pub batch_length: u64,
     /// Clopper–Pearson interval (treats the alarms as independent: too narrow for clustered ones).
     pub interval_binomial: Option<Span>,
-    /// The target rate lies in `interval` (or, without it, in `interval_binomial`).
-    pub target_in_interval: Option<bool>,
+    /// `interval` (or, without it, `interval_binomial`) overlaps the interval of the target
+    /// (`false`: the thresholds do not carry over to the held-out part).
+    pub consistent: Option<bool>,
 }
 
 /// Counts each test's calibrated decisions on the held-out samples: monitored (from
@@ -153,16 +159,17 @@ impl HeldOutTracker {
             } else {
                 None
             };
+            let t = &cal.tests[i];
+            let (tlo, thi) = t.target_interval;
             let check = interval.or(interval_binomial);
-            let target_in_interval = check.map(|[lo, hi]| lo <= plan.rate && plan.rate <= hi);
-            if let (Some(false), Some([lo, hi])) = (target_in_interval, check) {
+            let consistent = check.map(|[lo, hi]| lo <= thi && tlo <= hi);
+            if let (Some(false), Some([lo, hi])) = (consistent, check) {
                 warnings.push(format!(
-                    "{name}: held-out alarm rate {:.4} (interval [{lo:.4}, {hi:.4}]) does not contain the target {}: the segment's thresholds do not carry over to the rest of the recording (non-stationary residual, or a fault in it)",
+                    "{name}: held-out alarm rate {:.4} (interval [{lo:.4}, {hi:.4}]) misses the target {} (interval [{tlo:.4}, {thi:.4}] from the thresholds' bootstrap intervals): the segment's thresholds do not carry over to the rest of the recording (non-stationary residual, or a fault in it)",
                     k as f64 / n as f64,
                     plan.rate
                 ));
             }
-            let t = &cal.tests[i];
             tests.insert(
                 name.clone(),
                 SegmentTestReport {
@@ -171,6 +178,7 @@ impl HeldOutTracker {
                     threshold: cal.bounds[i].into(),
                     lower_interval: t.lower.map(|q| span(q.interval)),
                     upper_interval: span(t.upper.interval),
+                    target_interval: [tlo, thi],
                     held_out: HeldOut {
                         samples: n,
                         alarms: k,
@@ -178,7 +186,7 @@ impl HeldOutTracker {
                         interval,
                         batch_length: b.batch_len(),
                         interval_binomial,
-                        target_in_interval,
+                        consistent,
                     },
                 },
             );
@@ -252,7 +260,7 @@ impl SegmentReport {
             row("upper", t.threshold.upper.0, t.upper_interval);
         }
         s.push_str(&format!(
-            "held out ({}):\ntest        samples   alarms    rate      {pct}% interval        target inside\n",
+            "held out ({}):\ntest        samples   alarms    rate      {pct}% interval        target interval     consistent\n",
             self.held_out
         ));
         for (name, t) in &self.tests {
@@ -267,13 +275,14 @@ impl SegmentReport {
                 .or(h.interval_binomial)
                 .map(|[a, b]| format!("[{a:.4}, {b:.4}]"))
                 .unwrap_or_else(|| "-".into());
-            let ok = match h.target_in_interval {
+            let ti = format!("[{:.4}, {:.4}]", t.target_interval[0], t.target_interval[1]);
+            let ok = match h.consistent {
                 Some(true) => "yes",
                 Some(false) => "NO",
                 None => "-",
             };
             s.push_str(&format!(
-                "{name:<10}  {:<8}  {:<8}  {rate:<8}  {iv:<18}  {ok}\n",
+                "{name:<10}  {:<8}  {:<8}  {rate:<8}  {iv:<18}  {ti:<18}  {ok}\n",
                 h.samples, h.alarms
             ));
         }
