@@ -145,6 +145,17 @@ pub trait RunDetector {
     ) -> Result<(), AppError>;
     /// Physical parameters of θ given as f64 values (e.g. a window mean of θ̂).
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError>;
+    /// The structure at θ (f64 values) predicting `y[start..]` one step ahead and simulating it
+    /// from `u` ([`fdi_delta::validate::predict`]).
+    fn predict(
+        &self,
+        theta: &[f64],
+        u: &[f64],
+        y: &[f64],
+        start: usize,
+        scale: f64,
+        limit: f64,
+    ) -> Result<fdi_delta::validate::Predictions, FdiError>;
     /// The estimator's guard counters, with `overflows` the fixed-point saturations of this
     /// detector's thread since the detector was built (0 for floating point; see
     /// [`fdi_traits::fixed`]: a run builds and runs its detector on one thread).
@@ -207,6 +218,18 @@ where
     }
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError> {
         Detector::physical_of(self, theta)
+    }
+    fn predict(
+        &self,
+        theta: &[f64],
+        u: &[f64],
+        y: &[f64],
+        start: usize,
+        scale: f64,
+        limit: f64,
+    ) -> Result<fdi_delta::validate::Predictions, FdiError> {
+        let v = self.theta_of(theta)?;
+        fdi_delta::validate::predict(self.model(), &v, u, y, start, scale, limit)
     }
     fn counters(&self) -> GuardCounters {
         Detector::counters(self)
@@ -427,6 +450,17 @@ impl RunDetector for Counted {
     }
     fn physical_of(&self, theta: &[f64]) -> Result<Vec<f64>, FdiError> {
         self.det.physical_of(theta)
+    }
+    fn predict(
+        &self,
+        theta: &[f64],
+        u: &[f64],
+        y: &[f64],
+        start: usize,
+        scale: f64,
+        limit: f64,
+    ) -> Result<fdi_delta::validate::Predictions, FdiError> {
+        self.det.predict(theta, u, y, start, scale, limit)
     }
     fn counters(&self) -> GuardCounters {
         let mut c = self.det.counters();
