@@ -84,6 +84,10 @@ fn polish(coeffs: &[D], start: Complex<f64>) -> Result<(C, f64), FdiError> {
     let mut last = f64::INFINITY;
     for _ in 0..MAX_NEWTON {
         let (p, dp) = horner(coeffs, x);
+        if abs(p) == 0.0 {
+            // An exact root (fixed-point coefficients can make a multiple root exact, e.g. z = 1).
+            return Ok((x, 0.0));
+        }
         if abs(dp) == 0.0 {
             return Err(failure(format!("p'(x) = 0 at {start} (a multiple root)")));
         }
@@ -109,9 +113,97 @@ fn polish(coeffs: &[D], start: Complex<f64>) -> Result<(C, f64), FdiError> {
 
 /// The roots of `coeffs` (descending, double-double): f64 starts from the rounded coefficients,
 /// each polished in double-double; with each root the size of its last Newton step.
+///
+/// Newton from each start can land twice on one root when the roots are closer than the f64
+/// starts are accurate (clusters near a multiple root, as coarse fixed-point rounding of a z
+/// polynomial produces); then, or if a polish fails, the roots are found together by
+/// Aberth–Ehrlich iteration ([`aberth`]), which keeps them apart.
 fn roots(coeffs: &[D]) -> Result<Vec<(C, f64)>, FdiError> {
-    let starts = Poly::new(coeffs.iter().map(|a| a.hi()).collect()).roots()?;
-    starts.into_iter().map(|s| polish(coeffs, s)).collect()
+    let starts = match Poly::new(coeffs.iter().map(|a| a.hi()).collect()).roots() {
+        Ok(s) => s,
+        // The f64 QR iteration can fail on an exactly defective companion matrix (a multiple
+        // root on the grid, e.g. (z − 1)³ from coarse rounding): start Aberth from a circle of
+        // the Cauchy radius instead.
+        Err(_) => return aberth(coeffs, &circle_starts(coeffs)),
+    };
+    let polished: Result<Vec<(C, f64)>, FdiError> =
+        starts.iter().map(|&s| polish(coeffs, s)).collect();
+    if let Ok(r) = &polished {
+        let distinct = r.iter().enumerate().all(|(i, (x, ex))| {
+            r[i + 1..]
+                .iter()
+                .all(|(y, ey)| abs(*x - *y) > 1e3 * (ex + ey) && abs(*x - *y) > 0.0)
+        });
+        if distinct {
+            return polished;
+        }
+    }
+    aberth(coeffs, &starts)
+}
+
+/// n starts on the circle of the Cauchy bound of the roots of `coeffs` (descending, monic or not).
+fn circle_starts(coeffs: &[D]) -> Vec<Complex<f64>> {
+    let lead = coeffs.first().map_or(1.0, |a| a.hi());
+    let radius = 1.0
+        + coeffs[1..]
+            .iter()
+            .map(|a| (a.hi() / lead).abs())
+            .fold(0.0, f64::max);
+    let n = coeffs.len().saturating_sub(1);
+    (0..n)
+        .map(|k| Complex::from_polar(radius, 0.3 + core::f64::consts::TAU * k as f64 / n as f64))
+        .collect()
+}
+
+/// Aberth–Ehrlich iterations at most.
+pub const MAX_ABERTH: usize = 500;
+
+/// All roots of `coeffs` (descending, double-double) at once by Aberth–Ehrlich iteration from
+/// (slightly separated) f64 starts, each with the size of its last correction: the correction
+/// w_i = p(z_i)/(p'(z_i) − p(z_i)·Σ_{j≠i} 1/(z_i − z_j)) repels the approximations from each other,
+/// so a cluster resolves into distinct roots. Stops when every correction is below 1e-30 of its
+/// root or after [`MAX_ABERTH`] sweeps (multiple roots converge only linearly); the accuracy check
+/// of the caller ([`worst`]) decides whether the last corrections are small enough.
+fn aberth(coeffs: &[D], starts: &[Complex<f64>]) -> Result<Vec<(C, f64)>, FdiError> {
+    let n = starts.len();
+    let scale = 1.0 + starts.iter().map(|s| s.norm()).fold(0.0, f64::max);
+    let mut z: Vec<C> = starts
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            // Equal starts would never separate: offset each by 1e-7·scale in its own direction.
+            let ang = 0.4 + core::f64::consts::TAU * k as f64 / n.max(1) as f64;
+            c(*s + Complex::from_polar(1e-7 * scale, ang))
+        })
+        .collect();
+    let mut last = vec![f64::INFINITY; n];
+    let one = C::new(d(1.0), d(0.0));
+    for _ in 0..MAX_ABERTH {
+        for i in 0..n {
+            let (p, dp) = horner(coeffs, z[i]);
+            if abs(p) == 0.0 {
+                last[i] = 0.0;
+                continue;
+            }
+            let mut s = C::new(d(0.0), d(0.0));
+            for j in 0..n {
+                if j != i {
+                    s += one / (z[i] - z[j]);
+                }
+            }
+            let w = p / (dp - p * s);
+            let size = abs(w);
+            if !size.is_finite() {
+                return Err(failure("Aberth iteration diverged".into()));
+            }
+            z[i] -= w;
+            last[i] = size;
+        }
+        if (0..n).all(|i| last[i] <= 1e-30 * abs(z[i])) {
+            break;
+        }
+    }
+    Ok(z.into_iter().zip(last).collect())
 }
 
 /// e^x − 1 by its Taylor series (double-double complex; |x| up to a few).
@@ -319,6 +411,19 @@ pub fn polynomial_pole_error<U: Real>(
     dt: f64,
     form: PolyForm,
 ) -> Result<f64, FdiError> {
+    polynomial_pole_error_by(den, dt, form, |c| {
+        Ok(c.iter().map(|&x| round::<U>(x)).collect())
+    })
+}
+
+/// The pole error of the `form` polynomial whose coefficients (descending, leading 1 included)
+/// `round` rounds.
+fn polynomial_pole_error_by(
+    den: &[f64],
+    dt: f64,
+    form: PolyForm,
+    mut round: impl FnMut(&[D]) -> Result<Vec<D>, FdiError>,
+) -> Result<f64, FdiError> {
     let poles = exact_poles(den)?;
     let t = d(dt);
     let mut exact = Vec::with_capacity(poles.len());
@@ -330,10 +435,7 @@ pub fn polynomial_pole_error<U: Real>(
         };
         exact.push((r, p));
     }
-    let coeffs: Vec<D> = expand(&exact.iter().map(|&(r, _)| r).collect::<Vec<_>>())?
-        .into_iter()
-        .map(round::<U>)
-        .collect();
+    let coeffs = round(&expand(&exact.iter().map(|&(r, _)| r).collect::<Vec<_>>())?)?;
     let rounded = roots(&coeffs)?;
     worst(&exact, &rounded, |r, x| {
         // r̂/r = 1 + (r̂ − r)/r for z; (1 + Tδ̂)/(1 + Tδ) = 1 + T(δ̂ − δ)/(1 + Tδ) for δ.
@@ -348,6 +450,17 @@ pub fn polynomial_pole_error<U: Real>(
 /// Worst relative error of the eigenvalues of A (exact as given) behind Φ = e^{AT} rounded entry
 /// by entry to `U`, with the eigenvalues recovered from (Φ̂ − I)/T.
 pub fn state_space_pole_error<U: Real>(a: &DMatrix<f64>, dt: f64) -> Result<f64, FdiError> {
+    state_space_pole_error_by(a, dt, |phi| {
+        Ok(phi.iter().map(|&x| round::<U>(x)).collect())
+    })
+}
+
+/// The pole error of Φ = e^{AT} whose entries (row by row) `round` rounds.
+fn state_space_pole_error_by(
+    a: &DMatrix<f64>,
+    dt: f64,
+    mut round: impl FnMut(&[D]) -> Result<Vec<D>, FdiError>,
+) -> Result<f64, FdiError> {
     let n = a.nrows();
     if a.ncols() != n || a.iter().any(|x| !x.is_finite()) {
         return Err(failure("A must be square and finite".into()));
@@ -362,12 +475,17 @@ pub fn state_space_pole_error<U: Real>(a: &DMatrix<f64>, dt: f64) -> Result<f64,
         .map(|r| r.iter().map(|&v| v * t).collect())
         .collect();
     let phi = expm(&at)?;
+    let flat: Vec<D> = phi.iter().flatten().copied().collect();
+    let phi_r = round(&flat)?;
+    if phi_r.len() != n * n {
+        return Err(failure("the rounding changed the size of Φ".into()));
+    }
     let w: Vec<Vec<D>> = (0..n)
         .map(|i| {
             (0..n)
                 .map(|j| {
                     let id = if i == j { d(1.0) } else { d(0.0) };
-                    (round::<U>(phi[i][j]) - id) / dt
+                    (phi_r[i * n + j] - id) / dt
                 })
                 .collect()
         })
@@ -381,6 +499,221 @@ pub fn state_space_pole_error<U: Real>(a: &DMatrix<f64>, dt: f64) -> Result<f64,
         let w = (x - r) * t / (C::new(d(1.0), d(0.0)) + r * t);
         ln1p(to_c64(w)) / dt
     })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fixed-point coefficients
+// ---------------------------------------------------------------------------------------------
+
+/// Where the binary point of fixed-point coefficients sits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BinaryPoint {
+    /// One Q format for all the coefficients of a realisation: the fewest integer bits at which
+    /// every rounded coefficient fits (the largest coefficient sets the range, the smallest loses
+    /// relative accuracy).
+    Shared,
+    /// One binary point per coefficient: each stored with the fewest integer bits it needs (a
+    /// block-floating or per-coefficient-shift implementation; a zero stays zero).
+    PerCoefficient,
+}
+
+impl BinaryPoint {
+    /// `shared` | `per_coefficient` (CSV column `binary_point`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            BinaryPoint::Shared => "shared",
+            BinaryPoint::PerCoefficient => "per_coefficient",
+        }
+    }
+}
+
+/// A coefficient word: `w` bits two's complement (sign included), I integer bits and
+/// F = w − 1 − I fraction bits, representing [−2^I, 2^I − 2^−F]; rounded to nearest (ties away
+/// from zero), I chosen by `point`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct FixedFormat {
+    /// Total word length, bits (2 ≤ w ≤ 64).
+    pub w: u32,
+    /// The binary point rule.
+    pub point: BinaryPoint,
+}
+
+/// A fixed-point pole error and the integer bits each stored coefficient got.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FixedPoleError {
+    /// Worst relative continuous-pole error.
+    pub error: f64,
+    /// Integer bits I of each stored coefficient (descending powers without the leading 1; Φ row
+    /// by row). Negative I: the word holds only fraction bits below 2^I.
+    pub int_bits: Vec<i32>,
+}
+
+/// `x` rounded to a `w`-bit word with `i` integer bits, or `None` if it does not fit.
+fn quantize(x: D, w: u32, i: i32) -> Option<D> {
+    let f = w as i32 - 1 - i;
+    let n = (x * d(2f64.powi(f))).round();
+    let lim = 2f64.powi(w as i32 - 1);
+    if n < d(-lim) || n > D::new_add(lim, -1.0) {
+        return None;
+    }
+    Some(n * d(2f64.powi(-f)))
+}
+
+/// The fewest integer bits at which every value of `values` rounds into `w` bits.
+fn smallest_int_bits(values: &[D], w: u32) -> Result<i32, FdiError> {
+    let top = values.iter().map(|x| x.hi().abs()).fold(0.0, f64::max);
+    if top == 0.0 {
+        return Ok(0);
+    }
+    if !top.is_finite() {
+        return Err(failure("a coefficient is not finite".into()));
+    }
+    // 2^(i0+1) ≤ top < 2^(i0+2): I = i0 + 1 fits unless rounding carries over; a few tries at most.
+    let i0 = top.log2().floor() as i32 - 1;
+    (i0..i0 + 4)
+        .find(|&i| values.iter().all(|&x| quantize(x, w, i).is_some()))
+        .ok_or_else(|| failure(format!("no binary point fits {top:e} in {w} bits")))
+}
+
+/// Rounds `values` to `fmt`; with the integer bits of each.
+fn round_fixed(values: &[D], fmt: FixedFormat) -> Result<(Vec<D>, Vec<i32>), FdiError> {
+    if !(2..=64).contains(&fmt.w) {
+        return Err(FdiError::invalid(
+            "w",
+            format!("word length must lie in 2..=64 bits, got {}", fmt.w),
+        ));
+    }
+    let bits: Vec<i32> = match fmt.point {
+        BinaryPoint::Shared => vec![smallest_int_bits(values, fmt.w)?; values.len()],
+        BinaryPoint::PerCoefficient => values
+            .iter()
+            .map(|&x| smallest_int_bits(&[x], fmt.w))
+            .collect::<Result<_, _>>()?,
+    };
+    let out = values
+        .iter()
+        .zip(&bits)
+        .map(|(&x, &i)| {
+            quantize(x, fmt.w, i).ok_or_else(|| failure(format!("{} does not fit", x.hi())))
+        })
+        .collect::<Result<_, _>>()?;
+    Ok((out, bits))
+}
+
+/// `x` (exact as given) rounded to a `w`-bit word: with `int_bits` = Some(I) in that format (an
+/// error if it does not fit), with `None` in the fewest integer bits it needs; the value (exact in
+/// f64 for w ≤ 53) and I.
+pub fn round_word(x: f64, w: u32, int_bits: Option<i32>) -> Result<(f64, i32), FdiError> {
+    round_dd(d(x), w, int_bits)
+}
+
+/// 1 − a·b (the product and difference exact, in double-double) rounded to a `w`-bit fraction
+/// Q0.(w−1), **saturating** at its largest value 1 − 2^−(w−1) (what a fixed-point implementation
+/// stores when 1 − λT rounds to 1): the shift RLS's forgetting factor λ_z = 1 − λT. Errors: w
+/// outside 2..=53, or 1 − a·b ≤ −1.
+pub fn round_one_minus_product(a: f64, b: f64, w: u32) -> Result<f64, FdiError> {
+    let x = d(1.0) - d(a) * d(b);
+    match round_dd(x, w, Some(0)) {
+        Ok((v, _)) => Ok(v),
+        Err(_) if x > d(0.0) && (2..=53).contains(&w) => Ok(1.0 - 2f64.powi(-(w as i32 - 1))),
+        Err(e) => Err(e),
+    }
+}
+
+fn round_dd(x: D, w: u32, int_bits: Option<i32>) -> Result<(f64, i32), FdiError> {
+    if !(2..=53).contains(&w) {
+        return Err(FdiError::invalid(
+            "w",
+            format!("word length must lie in 2..=53 bits here, got {w}"),
+        ));
+    }
+    let i = match int_bits {
+        Some(i) => i,
+        None => smallest_int_bits(&[x], w)?,
+    };
+    let r = quantize(x, w, i).ok_or_else(|| {
+        FdiError::invalid(
+            "w",
+            format!(
+                "{} does not fit a {w}-bit word with {i} integer bits",
+                x.hi()
+            ),
+        )
+    })?;
+    Ok((r.hi(), i))
+}
+
+/// `values` (exact as given) rounded to `w` bits with the rule `point`; values and integer bits.
+pub fn round_words(
+    values: &[f64],
+    w: u32,
+    point: BinaryPoint,
+) -> Result<(Vec<f64>, Vec<i32>), FdiError> {
+    if w > 53 {
+        return Err(FdiError::invalid(
+            "w",
+            format!("word length must be ≤ 53 bits here, got {w}"),
+        ));
+    }
+    let dd: Vec<D> = values.iter().map(|&x| d(x)).collect();
+    let (r, bits) = round_fixed(&dd, FixedFormat { w, point })?;
+    Ok((r.iter().map(|x| x.hi()).collect(), bits))
+}
+
+/// The pole error after storing the monic `form` polynomial's coefficients (the leading 1 is not
+/// stored) in `fmt`; with `rho_k` > 0 (δ only) the polynomial is written in ρ = δ/2^k first, i.e.
+/// the coefficient of δ^{n−j} is divided by 2^{jk} (exact) before rounding and multiplied back
+/// after, so that the roots are still found in δ.
+pub fn fixed_polynomial_pole_error(
+    den: &[f64],
+    dt: f64,
+    form: PolyForm,
+    rho_k: u32,
+    fmt: FixedFormat,
+) -> Result<FixedPoleError, FdiError> {
+    if rho_k > 0 && form != PolyForm::Delta {
+        return Err(FdiError::invalid(
+            "rho_k",
+            "the ρ = δ/2^k scaling applies to the δ polynomial only",
+        ));
+    }
+    if rho_k > 32 {
+        return Err(FdiError::invalid(
+            "rho_k",
+            format!("ρ = δ/2^k needs k ≤ 32, got {rho_k}"),
+        ));
+    }
+    let mut int_bits = Vec::new();
+    let error = polynomial_pole_error_by(den, dt, form, |c| {
+        let scale = |j: usize| 2f64.powi(-(rho_k as i32) * j as i32);
+        let stored: Vec<D> = c[1..]
+            .iter()
+            .enumerate()
+            .map(|(j, &x)| x * d(scale(j + 1)))
+            .collect();
+        let (r, bits) = round_fixed(&stored, fmt)?;
+        int_bits = bits;
+        let mut out = vec![c[0]];
+        out.extend(r.iter().enumerate().map(|(j, &x)| x / scale(j + 1)));
+        Ok(out)
+    })?;
+    Ok(FixedPoleError { error, int_bits })
+}
+
+/// The pole error after storing Φ = e^{AT} (all n² entries, row by row) in `fmt`.
+pub fn fixed_state_space_pole_error(
+    a: &DMatrix<f64>,
+    dt: f64,
+    fmt: FixedFormat,
+) -> Result<FixedPoleError, FdiError> {
+    let mut int_bits = Vec::new();
+    let error = state_space_pole_error_by(a, dt, |phi| {
+        let (r, bits) = round_fixed(phi, fmt)?;
+        int_bits = bits;
+        Ok(r)
+    })?;
+    Ok(FixedPoleError { error, int_bits })
 }
 
 #[cfg(test)]

@@ -67,6 +67,7 @@
 //! ```
 
 pub mod exact;
+pub mod fixed;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
