@@ -168,3 +168,214 @@ fn the_rounded_forgetting_factor() {
         );
     }
 }
+
+/// Bit-true SVF roundoff (Fix<W − 1 + g>, ⌈log₂(1/ηT)⌉ guard bits) against the predicted
+/// (q²/12)·G: the measured/predicted variance ratio lies in [0.75, 1.33] for every stable
+/// realisation, T and W ∈ {16, 24, 32} (≈ 1000 independent samples each: ±5 % sampling error; the
+/// model of white uniform rounding errors, with the exact tie statistics of the ρδ shifts).
+/// Also the noise-gain ordering theory gives: the direct form's gain grows like (ηT)⁻³ and is
+/// ≥ 50× the δ form's below 0.1 ms.
+#[test]
+fn svf_roundoff_matches_the_predicted_noise_gain() {
+    use fdi::wordlength::fixed::noise_row;
+    let cfg = FixedConfig::default();
+    for dt in [1e-3, 1e-4, 1e-5] {
+        let g = cfg.default_guard(dt);
+        for w in [16, 24, 32] {
+            let mut gains = std::collections::HashMap::new();
+            for form in FixedForm::ALL {
+                let r = noise_row(&cfg, dt, form, w, g).unwrap();
+                assert_eq!(r.overflows, 0, "{r:?}");
+                assert_eq!(r.range_exceeded, 0, "{r:?}");
+                gains.insert(form, r.noise_gain);
+                if !r.noise_gain.is_finite() || !r.note.is_empty() {
+                    // Only the direct form at 10 µs with W = 16 is unstable after rounding.
+                    assert!(form == FixedForm::Direct && dt == 1e-5 && w == 16, "{r:?}");
+                    continue;
+                }
+                assert!(
+                    (0.75..=1.33).contains(&r.ratio),
+                    "T = {dt}, {form:?}, W = {w}: measured {:.3e} vs predicted {:.3e} LSB rms",
+                    r.measured_rms_lsb,
+                    r.predicted_rms_lsb
+                );
+            }
+            if dt <= 1e-4 && gains[&FixedForm::Direct].is_finite() {
+                assert!(gains[&FixedForm::Direct] >= 50.0 * gains[&FixedForm::Delta]);
+            }
+        }
+    }
+}
+
+/// "With ⌈log₂(1/ηT)⌉ guard bits, the zero-input drift stays within 2 LSB" — for δ and ρδ, every
+/// T and W = 12…40. And the dead band follows its theory: the δ integrator stops when
+/// |ηT·x| < q_state/2, so from half scale the output sticks at up to 2^−g/(2ηT) data LSBs (ηT as
+/// stored in W bits)
+/// (×(1 + 2^−k) for ρδ's two roundings): at g = 0 the test sees it (≥ half the bound: the
+/// dead band is real, 166 LSB at 10 µs), and each guard bit halves it.
+#[test]
+fn zero_input_drift_with_the_default_guard_bits() {
+    use fdi::wordlength::fixed::deadband_row;
+    let cfg = FixedConfig::default();
+    for dt in [1e-3, 1e-4, 1e-5] {
+        let c = cfg.eta(dt) * dt;
+        let gdef = cfg.default_guard(dt);
+        assert_eq!(gdef, (1.0 / c).log2().ceil() as u32);
+        for form in [FixedForm::Delta, FixedForm::RhoDelta] {
+            let k = if form == FixedForm::RhoDelta {
+                (1.0 / c).log2().floor()
+            } else {
+                f64::INFINITY
+            };
+            for w in [12, 16, 24, 32, 40] {
+                for g in [0, gdef / 2, gdef] {
+                    let r = deadband_row(&cfg, dt, form, w, g).unwrap();
+                    // The stored ηT (W bits) sets the dead band.
+                    let st = fdi::wordlength::fixed::SvfRealisation::new(form, c, w).unwrap();
+                    let cs = if form == FixedForm::RhoDelta {
+                        st.k[0] * st.k[1]
+                    } else {
+                        st.k[0]
+                    };
+                    let bound = 2f64.powi(-(g as i32)) / (2.0 * cs) * (1.0 + 2f64.powf(-k));
+                    assert!(
+                        r.drift_lsb <= bound + 1e-12,
+                        "T = {dt}, {form:?}, W = {w}, g = {g}: {} > {bound}",
+                        r.drift_lsb
+                    );
+                    if g == 0 {
+                        assert!(r.drift_lsb >= 0.5 * bound, "{r:?}");
+                    }
+                    if g == gdef {
+                        assert!(r.drift_lsb <= 2.0, "{r:?}");
+                    }
+                    assert_eq!(r.overflows, 0);
+                }
+            }
+        }
+    }
+}
+
+/// `fdi wordlength --fixed` writes its files atomically with `schema_version`; bad flags exit 2
+/// with the field named.
+#[test]
+fn the_fixed_study_writes_its_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("wlf");
+    let cfg = FixedConfig {
+        w_min: 15,
+        w_max: 17,
+        dts: vec![1e-4],
+        guard_max: 3,
+        noise_windows: 200.0,
+        ..Default::default()
+    };
+    let rep = fdi::wordlength::fixed::run(&cfg, &out, true, false).unwrap();
+    for f in [
+        "wordlength_fixed.json",
+        "fixed_coefficients.csv",
+        "fixed_noise.csv",
+        "fixed_deadband.csv",
+        "fixed_forgetting.csv",
+        "wordlength_fixed.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("wordlength_fixed.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["schema_version"], 1);
+    assert_eq!(json["table"]["rows"][0]["direct_shared"], 32);
+    let noise = std::fs::read_to_string(out.join("fixed_noise.csv")).unwrap();
+    assert!(noise.starts_with("schema_version,dt_s,realisation,w,guard_bits,"));
+    assert_eq!(noise.lines().count(), 1 + 4 * 3);
+    assert_eq!(rep.deadband.len(), 4 * 3 * 4);
+    assert_eq!(rep.coefficients.len(), 7 * 3);
+    assert!(rep.table().contains("smallest W"));
+    // Bad configurations name the field.
+    for (bad, field) in [
+        (
+            FixedConfig {
+                w_min: 7,
+                ..Default::default()
+            },
+            "w",
+        ),
+        (
+            FixedConfig {
+                dts: vec![5e-3],
+                ..Default::default()
+            },
+            "dts",
+        ),
+        (
+            FixedConfig {
+                guard_bits: Some(20),
+                ..Default::default()
+            },
+            "guard_bits",
+        ),
+    ] {
+        match bad.validate() {
+            Err(fdi::error::AppError::Fdi(fdi_traits::FdiError::InvalidConfig {
+                field: f,
+                ..
+            })) => {
+                assert_eq!(f, field)
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+/// The CLI: `--fixed` flags reach the study, a bad value exits 2 naming the key, and the fixed-only
+/// flags are refused without `--fixed`.
+#[test]
+fn the_cli_flags() {
+    let fdi = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_fdi"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = out.to_str().unwrap();
+    let r = fdi(&["wordlength", "--fixed", "--w-max", "60", "--out", o]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("w_max") || err.contains("w_min"), "{err}");
+    assert!(!out.exists());
+    let r = fdi(&["wordlength", "--dt", "1e-4", "--out", o]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--fixed"));
+    let r = fdi(&[
+        "wordlength",
+        "--fixed",
+        "--w-min",
+        "16",
+        "--w-max",
+        "16",
+        "--dt",
+        "1e-3",
+        "--guard-bits",
+        "3",
+        "--quiet",
+        "--out",
+        o,
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let noise = std::fs::read_to_string(out.join("fixed_noise.csv")).unwrap();
+    assert!(
+        noise
+            .lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(4) == Some("3")),
+        "{noise}"
+    );
+}

@@ -251,8 +251,41 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 ..
             } => study::merge(&dirs, &out, allow_mixed_versions, force),
             Command::Wordlength {
-                out, quiet, force, ..
+                out,
+                quiet,
+                force,
+                fixed,
+                w_min,
+                w_max,
+                dt,
+                guard_bits,
+                ..
             } => {
+                if fixed {
+                    let out = out.unwrap_or_else(|| "out/wordlength-fixed".into());
+                    crate::output::preflight(&out, force, &[])?;
+                    let d = crate::wordlength::fixed::FixedConfig::default();
+                    let cfg = crate::wordlength::fixed::FixedConfig {
+                        w_min: w_min.unwrap_or(d.w_min),
+                        w_max: w_max.unwrap_or(d.w_max),
+                        dts: dt.unwrap_or(d.dts.clone()),
+                        guard_bits,
+                        ..d
+                    };
+                    let r = crate::wordlength::fixed::run(&cfg, &out, quiet, force)?;
+                    if !quiet {
+                        tools::print(&r.table())?;
+                        tools::print(&format!("outputs in {}\n", out.display()))?;
+                    }
+                    return Ok(());
+                }
+                if w_min.is_some() || w_max.is_some() || dt.is_some() || guard_bits.is_some() {
+                    return Err(AppError::Usage(
+                        "--w-min, --w-max, --dt and --guard-bits belong to `fdi wordlength --fixed`"
+                            .into(),
+                    ));
+                }
+                let out = out.unwrap_or_else(|| "out/wordlength".into());
                 crate::output::preflight(&out, force, &[])?;
                 let cfg = crate::wordlength::WordlengthConfig::default();
                 let r = crate::wordlength::wordlength_with(&cfg, &out, quiet, force)?;
@@ -463,14 +496,34 @@ pub enum Command {
         #[arg(long)]
         nominal_panel: bool,
     },
-    /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs.
-    #[command(after_help = "Example:\n  fdi wordlength --out out/wordlength\n\n\
+    /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs;
+    /// with --fixed the bit-true fixed-point sweep over the word length W.
+    #[command(after_help = "Examples:\n  fdi wordlength --out out/wordlength\n  \
+        fdi wordlength --fixed --w-min 12 --w-max 40 --dt 1e-3,1e-4,1e-5\n\n\
         Writes wordlength.csv (pole error, parameter error against the f64 delta run, regressor \
-        conditioning per T, realisation and scalar) and wordlength.png; see docs/numerics.md.")]
+        conditioning per T, realisation and scalar) and wordlength.png; with --fixed \
+        wordlength_fixed.json (word-length table, forgetting factor, goals), fixed_coefficients.csv, \
+        fixed_noise.csv, fixed_deadband.csv, fixed_forgetting.csv and wordlength_fixed.png; see \
+        docs/numerics.md.")]
     Wordlength {
-        /// Output directory.
-        #[arg(long, default_value = "out/wordlength")]
-        out: PathBuf,
+        /// Output directory (default out/wordlength, with --fixed out/wordlength-fixed).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The fixed-point study: δ, ρ-scaled δ, state-space shift and direct z in W-bit words.
+        #[arg(long)]
+        fixed: bool,
+        /// --fixed: smallest total word length W, bits (sign included; default 12, ≥ 8).
+        #[arg(long)]
+        w_min: Option<u32>,
+        /// --fixed: largest W, bits (default 40, ≤ 48).
+        #[arg(long)]
+        w_max: Option<u32>,
+        /// --fixed: sampling periods T, s, comma-separated (default 1e-3,1e-4,1e-5).
+        #[arg(long, value_delimiter = ',')]
+        dt: Option<Vec<f64>>,
+        /// --fixed: guard bits of the filter states in the noise sweep (default ⌈log₂(1/ηT)⌉).
+        #[arg(long)]
+        guard_bits: Option<u32>,
         /// No progress output, no table.
         #[arg(long)]
         quiet: bool,
