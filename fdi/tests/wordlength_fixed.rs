@@ -140,10 +140,19 @@ fn the_rounded_forgetting_factor() {
     let rows = forgetting_rows(&cfg).unwrap();
     let get = |dt: f64, w: u32, form: FixedForm| {
         rows.iter()
-            .find(|r| r.dt == dt && r.w == w && r.form == form)
+            .find(|r| r.dt == dt && r.w == w && r.form == form && r.stored_quantity != "rho")
             .unwrap()
             .clone()
     };
+    // fdi's δ ExpForgetting keeps ρ = λT/(1 − λT) in the scalar: in Q15 at 10 µs ρ = 5.00025e-5
+    // rounds to 2/32768, λ_eff = ρ/(T(1 + ρ)) = 6.1031 (+22.06 %) — as bad as λ_z (by hand).
+    let rho = rows
+        .iter()
+        .find(|r| r.dt == 1e-5 && r.w == 16 && r.stored_quantity == "rho")
+        .unwrap();
+    assert_eq!(rho.stored, 2.0 / 32768.0);
+    let want = (2.0 / 32768.0) / (1e-5 * (1.0 + 2.0 / 32768.0)) / 5.0 - 1.0;
+    assert!((rho.relative_shift - want).abs() < 1e-12 && (want - 0.2206).abs() < 1e-3);
     let s = get(1e-4, 16, FixedForm::Shift);
     assert_eq!(s.stored, 32752.0 / 32768.0);
     assert!((s.relative_shift - (-0.0234375)).abs() < 1e-12, "{s:?}");

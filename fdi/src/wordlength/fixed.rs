@@ -455,8 +455,12 @@ pub fn coefficient_rows(cfg: &FixedConfig) -> Result<Vec<CoefficientRow>, AppErr
 pub struct ForgettingRow {
     /// T, s.
     pub dt: f64,
-    /// `shift` (stores λ_z = 1 − λT in Q0.(W−1)) or `delta` (stores λ, fewest integer bits).
+    /// `shift` or `delta`.
     pub form: FixedForm,
+    /// What is stored: `lambda_z` = 1 − λT (shift, Q0.(W−1)); `lambda` (an ideal δ form, fewest
+    /// integer bits); `rho` = λT/(1 − λT) in Q0.(W−1) — what fdi's `ExpForgetting` keeps for the δ
+    /// form (`P ← P + ρ·P`), so a single-format fixed-point scalar rounds it like λ_z.
+    pub stored_quantity: &'static str,
     /// Word length, bits.
     pub w: u32,
     /// λ, 1/s.
@@ -487,6 +491,7 @@ pub fn forgetting_rows(cfg: &FixedConfig) -> Result<Vec<ForgettingRow>, AppError
             rows.push(ForgettingRow {
                 dt,
                 form: FixedForm::Shift,
+                stored_quantity: "lambda_z",
                 w,
                 lambda: cfg.lambda,
                 stored: lz,
@@ -497,11 +502,26 @@ pub fn forgetting_rows(cfg: &FixedConfig) -> Result<Vec<ForgettingRow>, AppError
             rows.push(ForgettingRow {
                 dt,
                 form: FixedForm::Delta,
+                stored_quantity: "lambda",
                 w,
                 lambda: cfg.lambda,
                 stored: l,
                 lambda_eff: l,
                 relative_shift: l / cfg.lambda - 1.0,
+            });
+            // ρ = λT/(1 − λT): P ← (1 + ρ)·P is P/λz with λz = 1/(1 + ρ), so λ_eff = ρ/(T(1 + ρ)).
+            let lt = cfg.lambda * dt;
+            let (r, _) = exact::round_word(lt / (1.0 - lt), w, Some(0))?;
+            let eff = r / (dt * (1.0 + r));
+            rows.push(ForgettingRow {
+                dt,
+                form: FixedForm::Delta,
+                stored_quantity: "rho",
+                w,
+                lambda: cfg.lambda,
+                stored: r,
+                lambda_eff: eff,
+                relative_shift: eff / cfg.lambda - 1.0,
             });
         }
     }
@@ -1133,10 +1153,11 @@ pub const DEADBAND_HEADER: [&str; 8] = [
     "overflows",
 ];
 /// Header of `fixed_forgetting.csv`.
-pub const FORGETTING_HEADER: [&str; 8] = [
+pub const FORGETTING_HEADER: [&str; 9] = [
     "schema_version",
     "dt_s",
     "realisation",
+    "stored_quantity",
     "w",
     "lambda_per_s",
     "stored",
@@ -1224,6 +1245,7 @@ fn write_csvs(staged: &Staged, rep: &FixedReport) -> Result<(), AppError> {
                     v.clone(),
                     num(r.dt),
                     r.form.name().into(),
+                    r.stored_quantity.into(),
                     r.w.to_string(),
                     num(r.lambda),
                     num(r.stored),
