@@ -286,6 +286,7 @@ fn the_fixed_study_writes_its_outputs() {
         "fixed_noise.csv",
         "fixed_deadband.csv",
         "fixed_forgetting.csv",
+        "fixed_tracking.csv",
         "wordlength_fixed.png",
     ] {
         assert!(out.join(f).is_file(), "{f}");
@@ -387,4 +388,35 @@ fn the_cli_flags() {
             .all(|l| l.split(',').nth(4) == Some("3")),
         "{noise}"
     );
+}
+
+/// RLS tracking after a parameter jump, bit-true (Fix<W − 1 + g>, g = ⌈log₂(1/λT)⌉): the shift RLS
+/// with λ_z in W bits tracks at the rounded rate — −2.3 % at 0.1 ms and +22 % at 10 µs in Q15
+/// (W = 16), measured from the θ̂ decay — while fdi's δ RLS, whose ρ sits in the guard-bit format,
+/// tracks at the f64 rate to 1e-3 (the measured rates are relative to the f64 run, which realises
+/// −ln(λ_z)/T).
+#[test]
+fn rls_tracking_follows_the_rounded_forgetting_rate() {
+    use fdi::wordlength::fixed::tracking_row;
+    let cfg = FixedConfig::default();
+    for dt in [1e-3, 1e-4, 1e-5] {
+        for w in [16, 24, 32] {
+            let s = tracking_row(&cfg, dt, FixedForm::Shift, w).unwrap();
+            let got = s.lambda_measured / s.lambda_f64;
+            let want = s.lambda_predicted / s.lambda;
+            assert!((got - want).abs() <= 2e-3, "{s:?}");
+            let d = tracking_row(&cfg, dt, FixedForm::Delta, w).unwrap();
+            assert!(
+                (d.lambda_measured / d.lambda_f64 - 1.0).abs() <= 1e-3,
+                "{d:?}"
+            );
+            assert_eq!(s.overflows + d.overflows, 0);
+        }
+    }
+    let q15 = |dt| {
+        let r = tracking_row(&cfg, dt, FixedForm::Shift, 16).unwrap();
+        r.lambda_measured / r.lambda_f64 - 1.0
+    };
+    assert!((q15(1e-4) + 0.0234).abs() < 2e-3, "{}", q15(1e-4));
+    assert!((q15(1e-5) - 0.2207).abs() < 2e-3, "{}", q15(1e-5));
 }

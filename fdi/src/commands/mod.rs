@@ -503,7 +503,7 @@ pub enum Command {
         Writes wordlength.csv (pole error, parameter error against the f64 delta run, regressor \
         conditioning per T, realisation and scalar) and wordlength.png; with --fixed \
         wordlength_fixed.json (word-length table, forgetting factor, goals), fixed_coefficients.csv, \
-        fixed_noise.csv, fixed_deadband.csv, fixed_forgetting.csv and wordlength_fixed.png; see \
+        fixed_noise.csv, fixed_deadband.csv, fixed_forgetting.csv, fixed_tracking.csv and wordlength_fixed.png; see \
         docs/numerics.md.")]
     Wordlength {
         /// Output directory (default out/wordlength, with --fixed out/wordlength-fixed).

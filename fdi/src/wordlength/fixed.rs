@@ -2,7 +2,7 @@
 //! δ, ρ-scaled δ, state-space shift and direct-form z realisations need, swept over the total word
 //! length W (sign included, default 12…40) at T ∈ {1, 0.1, 0.01} ms.
 //!
-//! Four measurements, each with its theory (docs/numerics.md, "Fixed-point word length"):
+//! Five measurements, each with its theory (docs/numerics.md, "Fixed-point word length"):
 //!
 //! * **Coefficient pole error** ([`coefficient_pole_error`]): the `paper` model's exact
 //!   coefficients (as in (a) of the float study: [`super::exact`], double-double) stored in W-bit
@@ -22,6 +22,8 @@
 //!   coefficients and the same W-bit input, so that only the roundoff of the arithmetic remains;
 //!   compared with the predicted variance (q²/12)·G, G = Σ_r Σ_m (C·A^m·b_r)² the noise gain from
 //!   every rounding point r to the output ([`noise_gain`]).
+//! * **RLS tracking** ([`tracking_row`]): the rate at which the δ and shift RLS follow a
+//!   parameter jump in fixed point, against the rate their rounded constants realise.
 //! * **Zero-input drift** ([`deadband_row`]): from the output at half scale and zero input, the
 //!   largest |output| over the last 4/(ηT) samples of 40/(ηT), in data LSBs, against the guard
 //!   bits g of the states.
@@ -90,6 +92,8 @@ pub const NOISE_CSV: &str = "fixed_noise.csv";
 pub const DEADBAND_CSV: &str = "fixed_deadband.csv";
 /// Forgetting-factor rounding.
 pub const FORGETTING_CSV: &str = "fixed_forgetting.csv";
+/// RLS tracking after a parameter jump.
+pub const TRACKING_CSV: &str = "fixed_tracking.csv";
 /// Figure stem (the extension follows `--format`).
 pub const PLOT_STEM: &str = "wordlength_fixed";
 
@@ -973,6 +977,142 @@ pub fn deadband_row(
 }
 
 // ---------------------------------------------------------------------------------------------
+// RLS tracking after a parameter jump
+// ---------------------------------------------------------------------------------------------
+
+/// One row of `fixed_tracking.csv`: how fast the RLS of `form` follows a parameter jump in
+/// `Fix<W − 1 + g>` (g = ⌈log₂(1/λT)⌉ guard bits for θ̂ and P), against the forgetting rate it
+/// should realise.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrackingRow {
+    /// T, s.
+    pub dt: f64,
+    /// `delta` (hybrid δ RLS, `ExpForgetting::rate(λ)`) or `shift` (shift RLS with λ_z rounded to
+    /// W bits).
+    pub form: FixedForm,
+    /// Word length of data and λ_z, bits.
+    pub w: u32,
+    /// Guard bits of θ̂ and P.
+    pub guard_bits: u32,
+    /// λ, 1/s.
+    pub lambda: f64,
+    /// The rate the stored constants realise, 1/s: shift (1 − round_W(λ_z))/T; δ ρ̂/(T(1 + ρ̂))
+    /// with ρ̂ = λT/(1 − λT) rounded to the scalar's 2^−(W−1+g).
+    pub lambda_predicted: f64,
+    /// The rate measured from the decay of |θ̂ − θ| over 1/(λT) samples after the jump, 1/s.
+    pub lambda_measured: f64,
+    /// The same measured in f64 with the unrounded constants (the method's own rate), 1/s.
+    pub lambda_f64: f64,
+    /// Saturations of the fixed-point arithmetic.
+    pub overflows: u64,
+}
+
+/// θ̂ error decay of the scalar RLS y(k) = θ·1 after θ jumps 0.25 → 0.5 at k = 0, started in
+/// steady state (θ̂ = 0.25, P the fixed point of the update): −ln(e(m)/e(0))/(m·T), m = 1/(λT).
+/// Errors of the estimator are returned as they are.
+fn tracking_rate<T: Real>(
+    form: FixedForm,
+    dt: f64,
+    lambda: f64,
+    lambda_z: f64,
+    lsb: f64,
+) -> Result<f64, AppError> {
+    use fdi_estimators::{DeltaRls, ExpForgetting, RlsConfig, ShiftRls};
+    use fdi_traits::{Estimator, PMat, PVec, Regression};
+    use nalgebra::U1;
+    let m = (1.0 / (lambda * dt)).round() as usize;
+    let (theta0, theta1) = (0.25, 0.5);
+    let y = if lsb > 0.0 {
+        T::lit((theta1 / lsb).round() * lsb)
+    } else {
+        T::lit(theta1)
+    };
+    // Steady state of φ = 1: shift P = 1 − λz; δ P_δ = P_shift/(T·λz) (SPEC 4.2, Γ = 1).
+    let p_shift = 1.0 - lambda_z;
+    fn run<T: Real, E: Estimator<T = T, Np = U1>>(
+        est: &mut E,
+        m: usize,
+        y: T,
+        dt: f64,
+        jump: (f64, f64),
+    ) -> Result<f64, AppError> {
+        let phi = PVec::<T, U1>::from_element(T::one());
+        for k in 0..m as u64 {
+            est.update(&Regression { k, phi, y })?;
+        }
+        let e = (jump.1 - est.theta()[0].to_f64()).abs();
+        Ok(-(e / (jump.1 - jump.0)).ln() / (m as f64 * dt))
+    }
+    match form {
+        FixedForm::Shift => {
+            let mut cfg = RlsConfig::new(T::lit(dt), PMat::<T, U1>::from_element(T::lit(p_shift)));
+            cfg.theta0 = PVec::<T, U1>::from_element(T::lit(theta0));
+            let mut est = ShiftRls::new(cfg, ExpForgetting::factor(lambda_z))?;
+            run(&mut est, m, y, dt, (theta0, theta1))
+        }
+        _ => {
+            let mut cfg = RlsConfig::new(
+                T::lit(dt),
+                PMat::<T, U1>::from_element(T::lit(p_shift / (dt * lambda_z))),
+            );
+            cfg.theta0 = PVec::<T, U1>::from_element(T::lit(theta0));
+            let mut est = DeltaRls::new(cfg, ExpForgetting::rate(lambda))?;
+            run(&mut est, m, y, dt, (theta0, theta1))
+        }
+    }
+}
+
+fn tracking_in<T: Real>(
+    form: FixedForm,
+    dt: f64,
+    lambda: f64,
+    lambda_z: f64,
+    lsb: f64,
+) -> (Result<f64, AppError>, u64) {
+    let before = overflow_count();
+    let r = tracking_rate::<T>(form, dt, lambda, lambda_z, lsb);
+    (r, overflow_count() - before)
+}
+
+/// The tracking row of (dt, form, w) with ⌈log₂(1/λT)⌉ guard bits.
+pub fn tracking_row(
+    cfg: &FixedConfig,
+    dt: f64,
+    form: FixedForm,
+    w: u32,
+) -> Result<TrackingRow, AppError> {
+    let lt = cfg.lambda * dt;
+    let g = (1.0 / lt).log2().ceil() as u32;
+    let frac = w - 1 + g;
+    let lsb = 2f64.powi(-(w as i32 - 1));
+    let (lambda_z, predicted) = match form {
+        FixedForm::Shift => {
+            let lz = exact::round_one_minus_product(cfg.lambda, dt, w)?;
+            (lz, (1.0 - lz) / dt)
+        }
+        _ => {
+            // ρ lit into Fix<frac>: to nearest on 2^−frac (ρ·2^frac < 2^53, so f64 does it exactly).
+            let scale = 2f64.powi(frac as i32);
+            let rho = (lt / (1.0 - lt) * scale).round() / scale;
+            (1.0 - lt, rho / (dt * (1.0 + rho)))
+        }
+    };
+    let (measured, overflows) = with_fix!(frac, tracking_in(form, dt, cfg.lambda, lambda_z, lsb))?;
+    let (reference, _) = tracking_in::<f64>(form, dt, cfg.lambda, 1.0 - lt, 0.0);
+    Ok(TrackingRow {
+        dt,
+        form,
+        w,
+        guard_bits: g,
+        lambda: cfg.lambda,
+        lambda_predicted: predicted,
+        lambda_measured: measured?,
+        lambda_f64: reference?,
+        overflows,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
 // The study and its outputs
 // ---------------------------------------------------------------------------------------------
 
@@ -1024,6 +1164,8 @@ pub struct FixedReport {
     pub deadband: Vec<DeadbandRow>,
     /// Forgetting rows.
     pub forgetting: Vec<ForgettingRow>,
+    /// RLS tracking rows.
+    pub tracking: Vec<TrackingRow>,
     /// The output directory.
     pub out: PathBuf,
 }
@@ -1152,6 +1294,19 @@ pub const DEADBAND_HEADER: [&str; 8] = [
     "drift_lsb",
     "overflows",
 ];
+/// Header of `fixed_tracking.csv`.
+pub const TRACKING_HEADER: [&str; 10] = [
+    "schema_version",
+    "dt_s",
+    "realisation",
+    "w",
+    "guard_bits",
+    "lambda_per_s",
+    "lambda_predicted_per_s",
+    "lambda_measured_per_s",
+    "lambda_f64_per_s",
+    "overflows",
+];
 /// Header of `fixed_forgetting.csv`.
 pub const FORGETTING_HEADER: [&str; 9] = [
     "schema_version",
@@ -1167,6 +1322,27 @@ pub const FORGETTING_HEADER: [&str; 9] = [
 
 fn write_csvs(staged: &Staged, rep: &FixedReport) -> Result<(), AppError> {
     let v = SCHEMA_VERSION.to_string();
+    write_rows(
+        &staged.path(TRACKING_CSV),
+        &TRACKING_HEADER,
+        rep.tracking
+            .iter()
+            .map(|r| {
+                vec![
+                    v.clone(),
+                    num(r.dt),
+                    r.form.name().into(),
+                    r.w.to_string(),
+                    r.guard_bits.to_string(),
+                    num(r.lambda),
+                    num(r.lambda_predicted),
+                    num(r.lambda_measured),
+                    num(r.lambda_f64),
+                    r.overflows.to_string(),
+                ]
+            })
+            .collect(),
+    )?;
     write_rows(
         &staged.path(COEFFICIENTS_CSV),
         &COEFFICIENTS_HEADER,
@@ -1385,10 +1561,14 @@ pub fn compute(cfg: &FixedConfig, quiet: bool) -> Result<FixedReport, AppError> 
     let forgetting = forgetting_rows(cfg)?;
     let mut noise = Vec::new();
     let mut deadband = Vec::new();
+    let mut tracking = Vec::new();
     for &dt in &cfg.dts {
         pb.set_message(format!("T = {dt:.0e}"));
         for form in FixedForm::ALL {
             for w in cfg.ws() {
+                if matches!(form, FixedForm::Delta | FixedForm::Shift) {
+                    tracking.push(tracking_row(cfg, dt, form, w)?);
+                }
                 noise.push(noise_row(cfg, dt, form, w, cfg.guard(dt))?);
                 for g in 0..=cfg.guard_max {
                     deadband.push(deadband_row(cfg, dt, form, w, g)?);
@@ -1439,12 +1619,13 @@ pub fn compute(cfg: &FixedConfig, quiet: bool) -> Result<FixedReport, AppError> 
         noise,
         deadband,
         forgetting,
+        tracking,
         out: PathBuf::new(),
     })
 }
 
 /// Runs the study and writes its files into `out` atomically ([`Staged`]): `wordlength_fixed.json`,
-/// the four CSV files and the figure.
+/// the five CSV files and the figure.
 pub fn run(
     cfg: &FixedConfig,
     out: &Path,
