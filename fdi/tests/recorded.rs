@@ -262,7 +262,14 @@ fn segment_thresholds_hold_out_on_stationary_data_and_flag_an_unmarked_fault() {
             "{t}: dependent statistic"
         );
     }
-    assert!(!stderr.contains("warning"), "{stderr}");
+    // No warning about the held-out rates (the residual diagnostics may warn separately: the
+    // closed-loop RLS residual of this simulation is not white, docs/diagnostics.md).
+    assert!(
+        !stderr
+            .lines()
+            .any(|l| l.contains("warning") && !l.contains("residual diagnostics")),
+        "{stderr}"
+    );
     // The [recorded] key gives the same block.
     let cfg2 = config(dir.path(), "calibrate_on = [0.5, 1.25]\n");
     let out2 = dir.path().join("e2");
@@ -350,6 +357,24 @@ fn validation_on_a_held_out_segment() {
         "{v}"
     );
     assert!(v["one_step_fit_percent"].as_f64().unwrap() > 50.0, "{v}");
+
+    // In the structure's scaled coordinates (fixed point's) the validation divides the samples by
+    // the scales and multiplies the predictions back: the same fit as in physical coordinates.
+    let cfg = config(
+        dir.path(),
+        "validate_on = [1.5, 2.0]\n[structure.paper2]\nscaling = \"rate\"\n",
+    );
+    let out_s = dir.path().join("scaled");
+    ok(&estimate(&data, &cfg, &out_s, &[]));
+    let vs = &json(&out_s.join("summary.json"))["validation"];
+    let (a, b) = (
+        v["one_step_fit_percent"].as_f64().unwrap(),
+        vs["one_step_fit_percent"].as_f64().unwrap(),
+    );
+    assert!(
+        (a - b).abs() < 1e-6 * a.abs(),
+        "physical {a} %, scaled {b} %"
+    );
 
     let cfg = config(dir.path(), "");
     for (more, needle) in [
