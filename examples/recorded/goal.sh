@@ -46,11 +46,17 @@ PY
     "$fdi" estimate --data "$out/bias/trajectory.csv" --input dv --output y --time t \
         --config "$cfg" --calibrate-on "$cal" --fault-at "$fault_at" --out "$out/bias-$alpha" \
         --quiet --force
+    # The baseline: the fault-free recording marked at the same time. An alarm it raises soon after
+    # FAULT_AT is a false alarm, so a bias "detected" no sooner than that is not evidence.
+    "$fdi" estimate --data "$out/clean/trajectory.csv" --input dv --output y --time t \
+        --config "$cfg" --calibrate-on "$cal" --fault-at "$fault_at" --out "$out/baseline-$alpha" \
+        --quiet --force
     python3 - "$out" "$alpha" <<'PY' || status=1
 import json, sys
 out, alpha = sys.argv[1], float(sys.argv[2])
 held = json.load(open(f"{out}/held-out-{alpha}/summary.json"))["calibration_segment"]
 bias = json.load(open(f"{out}/bias-{alpha}/summary.json"))["tests"]
+base = json.load(open(f"{out}/baseline-{alpha}/summary.json"))["tests"]
 ok = True
 print(f"alpha = {alpha}: held-out fault-free rate (goal [{alpha / 2}, {2 * alpha}]) and bias delay (goal <= 0.1 s)")
 for name, t in held["tests"].items():
@@ -58,11 +64,14 @@ for name, t in held["tests"].items():
     rate = h["rate"]
     good = rate is not None and alpha / 2 <= rate <= 2 * alpha
     delay = bias[name].get("first_alarm_after_fault_s_calibrated")
+    false = base[name].get("first_alarm_after_fault_s_calibrated")
     detected = delay is not None and delay <= 0.1
     ok &= good and detected
-    print(f"  {name:<8} held-out {rate if rate is None else round(rate, 5)!s:<9} "
-          f"{'ok' if good else 'MISSED':<7} interval {h['interval']}  "
-          f"bias delay {delay} s {'ok' if detected else 'MISSED'}")
+    fmt = lambda x: "none" if x is None else f"{x:.4f}"
+    lo, hi = h["interval"]
+    print(f"  {name:<8} held-out {fmt(rate):<7} [{lo:.4f}, {hi:.4f}] {'ok' if good else 'MISSED':<7}"
+          f"bias delay {fmt(delay)} s {'ok' if detected else 'MISSED':<7}"
+          f"(fault-free recording: first alarm after the mark at +{fmt(false)} s)")
 sys.exit(0 if ok else 1)
 PY
 done

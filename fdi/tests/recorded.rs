@@ -416,7 +416,7 @@ fn the_goal_procedure_runs_on_a_small_recording() {
     );
     let rows = stdout
         .lines()
-        .filter(|l| l.contains("held-out") && l.ends_with(" ok"))
+        .filter(|l| l.contains(" held-out ") && l.matches(" ok ").count() == 2)
         .count();
     assert_eq!(rows, 6, "{stdout}");
 }

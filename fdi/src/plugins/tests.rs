@@ -707,14 +707,8 @@ impl Conditioning {
                             ),
                         ));
                     };
-                    if tests[i].monitors_variance() {
-                        return Err((
-                            "tests.scale.tests".into(),
-                            format!(
-                                "entry {j} `{name}` tests the residual's variance: an adaptive scale would normalise the variance change it is there to detect; scale only mean tests"
-                            ),
-                        ));
-                    }
+                    // A variance test listed explicitly is scaled too (opt-in): it then sees a
+                    // change of variance only for a few half-lives, like χ² (docs/diagnostics.md).
                     scaled[i] = true;
                 }
             }
@@ -865,16 +859,40 @@ mod conditioning_tests {
             "tests.scale.tests",
             "not an enabled",
         );
-        refused(
-            "[tests.scale]\nhalf_life = 0.1\ntests = [\"fisher\"]\n",
-            "tests.scale.tests",
-            "variance",
-        );
         // an unknown key inside the option tables is a parse error naming it
         let e = Scenario::from_toml(&format!("{BASE}[tests.whiten]\norder = 3\n"), "t.toml")
             .unwrap_err()
             .to_string();
         assert!(e.contains("order"), "{e}");
+    }
+
+    #[test]
+    fn a_variance_test_is_scaled_only_when_listed() {
+        // σ grows from 1 to 1.6 after the reference window [500, 1500): the plain Fisher test
+        // alarms on the drift; listed in tests.scale.tests it sees e/σ̂(k) and (almost) does not.
+        let mut r = fdi_traits::testing::rng(7);
+        let e: Vec<f64> = (0..3000u64)
+            .map(|k| {
+                let s = 1.0 + 0.6 * (k.saturating_sub(1500) as f64 / 1500.0);
+                s * fdi_traits::testing::standard_normal(&mut r)
+            })
+            .collect();
+        let count = |exp: &Experiment| -> u64 {
+            let mut t = exp.tests[1]
+                .build_f64(fdi_tests::Threshold::Nominal)
+                .unwrap();
+            assert_eq!(t.name(), "fisher");
+            e.iter()
+                .enumerate()
+                .map(|(k, &v)| t.update(&Observation::of_residual(k as u64, v)).is_alarm() as u64)
+                .sum()
+        };
+        let plain = count(&resolve("[tests.scale]\nhalf_life = 0.02\n").unwrap());
+        let listed =
+            count(&resolve("[tests.scale]\nhalf_life = 0.02\ntests = [\"fisher\"]\n").unwrap());
+        assert!(plain > 500, "unscaled by default: {plain} alarms");
+        // (≈ α·1500 = 150 alarms expected without drift; the EWMA's lag behind the ramp adds some.)
+        assert!(listed * 3 < plain, "listed {listed}, default {plain}");
     }
 
     #[test]
