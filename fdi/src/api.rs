@@ -188,6 +188,8 @@ pub struct RecordedSlice<'a> {
     pub u: &'a [f64],
     /// Output samples (as long as `u`).
     pub y: &'a [f64],
+    /// The recorded excitation (as long as `u`), if any.
+    pub w: Option<&'a [f64]>,
 }
 
 impl RecordedSlice<'_> {
@@ -207,7 +209,7 @@ impl Source for RecordedSlice<'_> {
         self.dt
     }
     fn next(&mut self, k: u64) -> Result<Sample, AppError> {
-        crate::detector::recorded_sample(self.u, self.y, k)
+        crate::detector::recorded_sample(self.u, self.y, self.w, k)
     }
 }
 
@@ -595,6 +597,7 @@ pub fn estimate(
         reg,
         u,
         y,
+        None,
         time,
         config,
         nan,
@@ -604,13 +607,17 @@ pub fn estimate(
     )
 }
 
-/// [`estimate`] with the names of the input and output (`input <name>` in the figures' labels,
-/// as `fdi estimate --input <name>` labels them) and the marks of `--fault-at` and
-/// `--calibrate-on` (`fault_at`, `calibrate_on` of `fdi.estimate`).
+/// [`estimate`] with the recorded excitation `w` (`--excitation`, `w` of `fdi.estimate`; for an
+/// instrumental-variable estimator), the names of the input and output (`input <name>` in the
+/// figures' labels, as `fdi estimate --input <name>` labels them) and the marks of `--fault-at`,
+/// `--calibrate-on` and `--validate-on`. A non-finite excitation is refused like a non-finite
+/// input, or under [`NanPolicy::Skip`] marks its sample missing.
+#[allow(clippy::too_many_arguments)]
 pub fn estimate_labelled(
     reg: &Registry,
     u: &[f64],
     y: &[f64],
+    w: Option<&[f64]>,
     time: TimeSlice<'_>,
     config: Option<&Scenario>,
     nan: NanPolicy,
@@ -618,32 +625,83 @@ pub fn estimate_labelled(
     marks: &Marks,
     control: &Control,
 ) -> Result<RunValues, AppError> {
-    let (dt, missing) = check_arrays(u, y, time, nan)?;
+    let (dt, mut missing) = check_arrays(u, y, time, nan)?;
+    // The excitation: as long as u; a non-finite value is an error or (skip) a missing sample.
+    let mut w_unknown = false;
+    if let Some(w) = w {
+        if w.len() != u.len() {
+            return Err(bad(format!(
+                "`w` has {} samples and `u` has {}: they must be equally long",
+                w.len(),
+                u.len()
+            )));
+        }
+        for (i, v) in w.iter().enumerate() {
+            if v.is_finite() {
+                continue;
+            }
+            if nan == NanPolicy::Error {
+                return Err(bad(format!(
+                    "sample {i} of `w`: value {v} is not finite; pass nan=\"skip\" to mark such samples missing"
+                )));
+            }
+            w_unknown = true;
+            missing += (u[i].is_finite() && y[i].is_finite()) as u64;
+        }
+    }
     let (exp, plan) = estimate_experiment(reg, config, dt, u.len(), ARRAYS, "dt", marks)?;
     let signals = Signals {
         input: Signal::new(format!("input {}", labels.0), "-"),
         output: Signal::new(format!("output {}", labels.1), "-"),
     };
-    let infinite = missing > 0 && u.iter().chain(y).any(|v| v.is_infinite());
-    let input = if infinite {
+    let infinite = missing > 0
+        && u.iter()
+            .chain(y)
+            .chain(w.unwrap_or(&[]))
+            .any(|v| v.is_infinite());
+    let input = if infinite || w_unknown {
+        // As the CSV reader stores them: non-finite cells as NaN, and a sample whose excitation
+        // is unknown missing (its input NaN).
         let nan_of = |v: &f64| if v.is_finite() { *v } else { f64::NAN };
+        let known = |i: usize| w.is_none_or(|w| w[i].is_finite());
         Input::Recorded {
             data: Recorded {
                 dt,
-                u: u.iter().map(nan_of).collect(),
+                u: u.iter()
+                    .enumerate()
+                    .map(|(i, v)| if known(i) { nan_of(v) } else { f64::NAN })
+                    .collect(),
                 y: y.iter().map(nan_of).collect(),
+                w: w.map(|w| w.iter().map(nan_of).collect()),
             },
             signals,
             plan,
         }
     } else {
         Input::Borrowed {
-            data: RecordedSlice { dt, u, y },
+            data: RecordedSlice { dt, u, y, w },
             signals,
             plan,
         }
     };
     run_values(&exp, input, Progress::new(true), control)
+        .map_err(|e| excitation_needed(e, ARRAYS, "pass the excitation as `w`"))
+}
+
+/// An estimator that needs the excitation (`Estimator::uses_excitation`) ran on a recording
+/// without one: bad input (exit code 2), saying how to give it (`how`).
+pub fn excitation_needed(e: AppError, file: &str, how: &str) -> AppError {
+    match e {
+        AppError::Fdi(fdi_traits::FdiError::Unsupported {
+            what: "excitation", ..
+        }) => AppError::Input {
+            file: file.into(),
+            message: format!(
+                "the estimator builds its instruments from the excitation (the known signal added to the controller output), which this recording does not give: {how}, or use an estimator that does not need it"
+            ),
+        },
+        e => e,
+    }
 }
 
 /// The columns of a study's `runs.csv` (same names, same order, same values; `kind` as text,
@@ -1041,6 +1099,7 @@ mod tests {
             &csv,
             "u",
             "y",
+            None,
             &crate::recorded::TimeBase::Dt(1e-3),
             NanPolicy::Skip,
             2,

@@ -297,6 +297,9 @@ pub struct Recorded {
     pub u: Vec<f64>,
     /// Output samples.
     pub y: Vec<f64>,
+    /// The excitation w(k) added to the controller output, when it was recorded (as long as `u`;
+    /// an instrumental-variable estimator builds its instruments from it). `None`: unknown.
+    pub w: Option<Vec<f64>>,
 }
 
 impl Source for Recorded {
@@ -304,16 +307,25 @@ impl Source for Recorded {
         self.dt
     }
     fn next(&mut self, k: u64) -> Result<Sample, AppError> {
-        recorded_sample(&self.u, &self.y, k)
+        recorded_sample(&self.u, &self.y, self.w.as_deref(), k)
     }
 }
 
-/// Sample `k` of recorded columns (no excitation known): the one reader of owned
-/// ([`Recorded`]) and borrowed (`fdi::api`) records.
-pub fn recorded_sample(u: &[f64], y: &[f64], k: u64) -> Result<Sample, AppError> {
+/// Sample `k` of recorded columns (`w`: the recorded excitation, if any; NaN otherwise): the one
+/// reader of owned ([`Recorded`]) and borrowed (`fdi::api`) records.
+pub fn recorded_sample(
+    u: &[f64],
+    y: &[f64],
+    w: Option<&[f64]>,
+    k: u64,
+) -> Result<Sample, AppError> {
     let i = k as usize;
     match (u.get(i), y.get(i)) {
-        (Some(&u), Some(&y)) => Ok(Sample { w: f64::NAN, u, y }),
+        (Some(&u), Some(&y)) => Ok(Sample {
+            w: w.and_then(|w| w.get(i).copied()).unwrap_or(f64::NAN),
+            u,
+            y,
+        }),
         _ => Err(AppError::Usage(format!(
             "recorded data has {} samples; sample {k} was requested",
             u.len()

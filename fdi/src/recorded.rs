@@ -350,12 +350,15 @@ fn parse_cell(
     }
 }
 
-/// Reads `path`, taking columns `input` and `output` (and the time column, if any).
-/// `min_samples` is the structure's warm-up: shorter records are refused.
+/// Reads `path`, taking columns `input` and `output` (and the time column and the `excitation`
+/// column, if any: the signal added to the controller output, for an instrumental-variable
+/// estimator). `min_samples` is the structure's warm-up: shorter records are refused. A
+/// non-finite excitation follows `nan` like the data columns; skipped, its sample is missing.
 pub fn load(
     path: &Path,
     input: &str,
     output: &str,
+    excitation: Option<&str>,
     time: &TimeBase,
     nan: NanPolicy,
     min_samples: u64,
@@ -407,6 +410,7 @@ pub fn load(
     };
     let iu = find(input)?;
     let iy = find(output)?;
+    let iw = excitation.map(|c| find(c).map(|j| (j, c))).transpose()?;
     let it = match time {
         TimeBase::Column(c) => Some(find(c)?),
         TimeBase::Dt(dt) => {
@@ -419,6 +423,7 @@ pub fn load(
         }
     };
     let (mut u, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
+    let mut w = iw.map(|_| Vec::new());
     let mut missing = 0;
     for (i, rec) in rdr.records().enumerate() {
         let line = i as u64 + 2;
@@ -449,6 +454,15 @@ pub fn load(
                 });
             }
             t.push(tv);
+        }
+        let mut uv = uv;
+        if let (Some((j, name)), Some(w)) = (iw, w.as_mut()) {
+            let wv = parse_cell(&file, line, name, cell(j, name)?, CellRule::Data(nan))?;
+            if wv.is_none() {
+                // The excitation unknown: the sample is missing.
+                uv = None;
+            }
+            w.push(wv.unwrap_or(f64::NAN));
         }
         if uv.is_none() || yv.is_none() {
             missing += 1;
@@ -497,7 +511,7 @@ pub fn load(
         });
     }
     Ok(Loaded {
-        data: Recorded { dt, u, y },
+        data: Recorded { dt, u, y, w },
         missing,
     })
 }
@@ -515,7 +529,7 @@ mod tests {
 
     fn err(text: &str, time: TimeBase, nan: NanPolicy) -> String {
         let f = write(text);
-        load(f.path(), "u", "y", &time, nan, 2)
+        load(f.path(), "u", "y", None, &time, nan, 2)
             .unwrap_err()
             .to_string()
     }
@@ -527,6 +541,7 @@ mod tests {
             f.path(),
             "u",
             "y",
+            None,
             &TimeBase::Column("t".into()),
             NanPolicy::Error,
             2,
@@ -568,7 +583,7 @@ mod tests {
         );
         assert!(m.contains("uneven"), "{m}");
         let f = write("u,y\n1,2\n");
-        let m = load(f.path(), "u", "y", &dt(), NanPolicy::Error, 10)
+        let m = load(f.path(), "u", "y", None, &dt(), NanPolicy::Error, 10)
             .unwrap_err()
             .to_string();
         assert!(m.contains("warm up"), "{m}");
@@ -577,7 +592,16 @@ mod tests {
     #[test]
     fn skip_marks_missing() {
         let f = write("u,y\n1,2\n3,NaN\n5,\n7,8\n");
-        let l = load(f.path(), "u", "y", &TimeBase::Dt(1.0), NanPolicy::Skip, 2).unwrap();
+        let l = load(
+            f.path(),
+            "u",
+            "y",
+            None,
+            &TimeBase::Dt(1.0),
+            NanPolicy::Skip,
+            2,
+        )
+        .unwrap();
         assert_eq!(l.missing, 2);
         assert!(l.data.y[1].is_nan() && l.data.y[2].is_nan());
     }

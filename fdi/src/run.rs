@@ -140,6 +140,7 @@ pub fn run_observed<S: Observer>(
                 dt: data.dt,
                 u: &data.u,
                 y: &data.y,
+                w: data.w.as_deref(),
             };
             (p, view)
         }),
@@ -179,6 +180,7 @@ pub fn run_observed<S: Observer>(
             dt: d.dt,
             u: &d.u,
             y: &d.y,
+            w: d.w.as_deref(),
         })
         .or(borrowed);
     let (mut src, steps, split): (Box<dyn Source + '_>, u64, Option<u64>) = match view {

@@ -211,6 +211,7 @@ fn iv_refuses_data_without_an_excitation() {
         dt: exp.dt,
         u: vec![0.1; 100],
         y: vec![0.0; 100],
+        w: None,
     };
     let err = det.run(&mut rec, 100, &mut []).unwrap_err().to_string();
     assert!(err.contains("excitation"), "{err}");

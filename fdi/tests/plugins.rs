@@ -342,6 +342,7 @@ fn a_restarting_test_is_calibrated_exactly_with_a_twin() {
             dt: exp.dt,
             u: u.clone(),
             y: y.clone(),
+            w: None,
         };
         let mut a = Alarms::default();
         det.run(&mut src, exp.steps, &mut [&mut a]).unwrap();

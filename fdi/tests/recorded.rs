@@ -420,3 +420,77 @@ fn the_goal_procedure_runs_on_a_small_recording() {
         .count();
     assert_eq!(rows, 6, "{stdout}");
 }
+
+/// `--excitation`: the recorded probe signal reaches an instrumental-variable estimator, which on
+/// the trajectory of a simulated run then computes exactly the run's estimates; without the column
+/// it is refused naming the excitation, and a missing column names the columns there are.
+#[test]
+fn a_recorded_excitation_feeds_the_instrumental_variables() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = dir.path().join("iv.toml");
+    std::fs::write(
+        &sc,
+        "[run]\nduration = 1.5\nseed = 5\n[fault]\n[tests]\ncalibrate = false\nreference_start = 0.5\nreference_end = 0.8\n[estimator]\nkind = \"iv\"\n",
+    )
+    .unwrap();
+    let rec = dir.path().join("run");
+    ok(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--out",
+        rec.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let data = rec.join("trajectory.csv");
+    let out = dir.path().join("e");
+    // --dt, not the time column: the period recovered from printed times may differ in its last
+    // bit from the run's, and with it every filter coefficient.
+    let args = |more: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "estimate",
+            "--data",
+            data.to_str().unwrap(),
+            "--input",
+            "dv",
+            "--output",
+            "y",
+            "--dt",
+            "1e-4",
+            "--config",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--force",
+            "--quiet",
+        ]
+        .map(String::from)
+        .to_vec();
+        a.extend(more.iter().map(|s| s.to_string()));
+        a
+    };
+    let run = |more: &[&str]| {
+        let a = args(more);
+        fdi(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let o = run(&["--excitation", "w"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sim = json(&rec.join("summary.json"));
+    let est = json(&out.join("summary.json"));
+    assert_eq!(est["plugins"]["estimator"], "iv", "{}", est["plugins"]);
+    assert_eq!(est["model"]["after"], sim["model"]["after"]);
+    assert_eq!(
+        est["estimator_counters"]["skipped"],
+        sim["estimator_counters"]["skipped"]
+    );
+
+    let a = args(&[]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["excitation", "--excitation COLUMN"],
+    );
+    let a = args(&["--excitation", "probe"]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["no column `probe`", "\"w\""],
+    );
+}

@@ -90,7 +90,12 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
         .unwrap();
         let bank = fdi_tests::build_bank::<f64>(&specs).unwrap();
         let mut det = Detector::new(model.clone(), est, bank);
-        let mut src = Recorded { dt: 1e-4, u, y };
+        let mut src = Recorded {
+            dt: 1e-4,
+            u,
+            y,
+            w: None,
+        };
         let mut tracker = DetectionTracker::new(monitor, None, 0, vec![Twin::None; 3]);
         let mut keeper = ResidualKeeper::new(5000, monitor, steps, 0);
         run(&mut det, &mut src, steps, &mut [&mut tracker, &mut keeper]).unwrap();

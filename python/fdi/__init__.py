@@ -247,6 +247,7 @@ def estimate(
     fault_at: Optional[float] = None,
     calibrate_on: Optional[Tuple[float, float]] = None,
     validate_on: Optional[Tuple[float, float]] = None,
+    w: Any = None,
 ) -> Run:
     """The structure, estimator and residual tests on recorded data (``fdi estimate``), bit for bit.
 
@@ -261,7 +262,10 @@ def estimate(
     thresholds from that fault-free segment by a block bootstrap and checks them on the rest
     (``summary["calibration_segment"]``); ``validate_on=(t0, t1)`` (``--validate-on``) scores
     the identified model on that held-out segment (``summary["validation"]``: one-step and
-    simulation fit in per cent, as MATLAB's ``compare``). See docs/recorded-data.md.
+    simulation fit in per cent, as MATLAB's ``compare``). ``w`` is the recorded excitation (the
+    known signal added to the controller output, ``--excitation``; as long as ``u``), from which
+    ``estimator.kind = "iv"`` builds its instruments; a non-finite ``w`` follows ``nan``. See
+    docs/recorded-data.md.
     """
     names = (
         str(getattr(u, "name", None) or "u"),
@@ -269,6 +273,7 @@ def estimate(
     )
     ua, ya = _array(u, "u"), _array(y, "y")
     ta = None if t is None else _array(t, "t")
+    wa = None if w is None else _array(w, "w")
     cfg = None if config is None else _scenario(config)._doc
     if dt is not None:
         dt = float(dt)
@@ -291,6 +296,7 @@ def estimate(
             validate_on=None
             if validate_on is None
             else (float(validate_on[0]), float(validate_on[1])),
+            w=wa,
         ),
     )
     return Run(json.loads(summary), _columns(table))

@@ -453,7 +453,7 @@ fn run<'py>(
 
 /// `fdi estimate` on arrays (contiguous float64, not copied): returns (summary JSON, table).
 #[pyfunction]
-#[pyo3(signature = (u, y, dt=None, t=None, config=None, nan="error", names=("u".to_string(), "y".to_string()), progress=None, fault_at=None, calibrate_on=None, validate_on=None))]
+#[pyo3(signature = (u, y, dt=None, t=None, config=None, nan="error", names=("u".to_string(), "y".to_string()), progress=None, fault_at=None, calibrate_on=None, validate_on=None, w=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate<'py>(
     py: Python<'py>,
@@ -468,6 +468,7 @@ fn estimate<'py>(
     fault_at: Option<f64>,
     calibrate_on: Option<(f64, f64)>,
     validate_on: Option<(f64, f64)>,
+    w: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<(String, Bound<'py, PyTuple>)> {
     let nan = match nan {
         "error" => NanPolicy::Error,
@@ -491,6 +492,10 @@ fn estimate<'py>(
         Some(a) => Some(a.as_slice().map_err(|_| contiguous("t"))?),
         None => None,
     };
+    let ws = match &w {
+        Some(a) => Some(a.as_slice().map_err(|_| contiguous("w"))?),
+        None => None,
+    };
     let time = match (ts, dt) {
         (Some(_), Some(_)) => {
             return Err(to_py(py, &AppError::Usage("give dt or t, not both".into())));
@@ -508,6 +513,7 @@ fn estimate<'py>(
             &reg,
             us,
             ys,
+            ws,
             time,
             sc.as_ref(),
             nan,

@@ -122,6 +122,30 @@ def test_estimate_marks_are_the_flags(fdi_bin, short_toml, tmp_path, recording):
     assert_trajectory(run, out / "trajectory.csv")
 
 
+def test_estimate_excitation_is_fdi_estimate_excitation(fdi_bin, short_toml, tmp_path):
+    """w= is --excitation, and an instrumental-variable estimator on a simulated run's recording
+    (with its excitation) computes exactly the run's estimates."""
+    toml = tmp_path / "iv.toml"
+    toml.write_text(short_toml.read_text() + '\n[estimator]\nkind = "iv"\n[estimator.iv]\nwarmup = 0.1\n')
+    sim = fdi.run(fdi.Scenario.from_toml(toml))
+    t, u, y, w = (sim.trajectory[c] for c in ("t", "dv", "y", "w"))
+    data = tmp_path / "rec.csv"
+    with open(data, "w") as f:
+        f.write("t,dv,y,w\n")
+        for row in zip(t, u, y, w):
+            f.write(",".join(repr(float(v)) for v in row) + "\n")
+    out = tmp_path / "cli"
+    cli(fdi_bin, "estimate", "--data", data, "--input", "dv", "--output", "y", "--dt", "1e-4",
+        "--excitation", "w", "--config", toml, "--out", out, "--quiet")
+    run = fdi.estimate(u, y, dt=1e-4, config=toml, w=w)
+    assert run.summary == json.loads((out / "summary.json").read_text())
+    assert run.summary["model"]["after"] == sim.summary["model"]["after"]
+    with pytest.raises(fdi.DataError, match="excitation"):
+        fdi.estimate(u, y, dt=1e-4, config=toml)
+    with pytest.raises(fdi.DataError, match="`w` has 10 samples"):
+        fdi.estimate(u, y, dt=1e-4, config=toml, w=w[:10])
+
+
 STUDY_FILES = ["runs.csv", "summary.json", "shard.json"]
 
 

@@ -207,6 +207,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 data,
                 input,
                 output,
+                excitation,
                 dt,
                 time,
                 config,
@@ -224,6 +225,7 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                     data,
                     input,
                     output,
+                    excitation,
                     dt,
                     time,
                     config,
@@ -439,6 +441,11 @@ pub enum Command {
         /// Output column (the measured output, e.g. Δz).
         #[arg(long)]
         output: String,
+        /// Excitation column: the known signal added to the controller output (e.g. the probe
+        /// signal, `w` of `fdi run`'s trajectory.csv), from which `estimator.kind = "iv"` builds
+        /// its instruments.
+        #[arg(long, value_name = "COLUMN")]
+        excitation: Option<String>,
         /// Sampling period, s (or give --time).
         #[arg(
             long,

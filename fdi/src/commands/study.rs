@@ -22,6 +22,8 @@ pub struct EstimateArgs {
     pub input: String,
     /// Output column.
     pub output: String,
+    /// Excitation column (`--excitation`), if recorded.
+    pub excitation: Option<String>,
     /// Sampling period.
     pub dt: Option<f64>,
     /// Time column.
@@ -51,7 +53,15 @@ pub fn estimate(reg: &Registry, a: &EstimateArgs) -> Result<(), AppError> {
         (None, Some(dt)) => TimeBase::Dt(dt),
         (None, None) => return Err(AppError::Usage("give --dt or --time".into())),
     };
-    let loaded = recorded::load(&a.data, &a.input, &a.output, &time, a.nan, 2)?;
+    let loaded = recorded::load(
+        &a.data,
+        &a.input,
+        &a.output,
+        a.excitation.as_deref(),
+        &time,
+        a.nan,
+        2,
+    )?;
     let dt_from = match &a.time {
         Some(c) => format!("the period of time column `{c}`"),
         None => "--dt".to_string(),
@@ -100,7 +110,13 @@ fn recorded_failure(e: AppError, data: &Path) -> AppError {
             | F::Diverged { step, .. }
             | F::NotPositiveDefinite { step, .. },
         ) => *step,
-        _ => return e,
+        _ => {
+            return crate::api::excitation_needed(
+                e,
+                &data.display().to_string(),
+                "give its column with --excitation COLUMN",
+            );
+        }
     };
     AppError::Input {
         file: data.display().to_string(),
