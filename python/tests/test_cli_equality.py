@@ -166,7 +166,9 @@ def test_montecarlo_and_merge_are_the_cli_bytes(fdi_bin, short_toml, tmp_path):
         if got.dtype.kind in "U":
             assert cells == got.tolist(), name
         else:
-            assert same_bits(np.array([float(c) for c in cells]), got.astype(np.float64)), name
+            # (the residual-diagnostics flags leave a cell empty where not diagnosed: NaN here)
+            vals = [float(c) if c != "" else float("nan") for c in cells]
+            assert same_bits(np.array(vals), got.astype(np.float64)), name
     assert len(study.runs) == 6 and study.runs["kind"].tolist() == ["fault", "null"] * 3
     # Two shards merged are the unsharded study, byte for byte.
     dirs = []
