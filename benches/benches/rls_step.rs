@@ -4,7 +4,7 @@
 //!   configuration from `shift_equivalent`);
 //! * variant: `symmetric` (default update), `naive` (textbook K·gᵀ), `ud` (Bierman U-D), all with
 //!   exponential forgetting (SPEC 7: λ = 5 s⁻¹ at dt = 0.1 ms); at n = 3 also a few modifiers;
-//! * scalar: `f32` | `f64`, and the fixed-point `q31` | `q15` at n = 3 and 10 (`Const`);
+//! * scalar: `f32` | `f64`, and the fixed-point `q31` at n = 3 and 10, `q15` at n = 3 (`Const`);
 //! * n: `2, 3, 4, 8, 10` (`Const<N>`, stack, no allocation) and `dyn8, dyn10, dyn32, dyn50, dyn128`
 //!   (`Dyn`).
 //!
@@ -266,13 +266,13 @@ fn for_scalars(g: &mut BenchmarkGroup<'_, WallTime>) {
     }
     one::<f64>(g);
     one::<f32>(g);
-    // Fixed point: the paper's size and n = 10, Const only (the inputs are O(1), P(0) ≈ 1e4 fits).
-    fn fixed<T: Real>(g: &mut BenchmarkGroup<'_, WallTime>) {
-        sizes::<T, _>(g, Const::<3>, "3");
-        sizes::<T, _>(g, Const::<10>, "10");
-    }
-    fixed::<Q31>(g);
-    fixed::<Q15>(g);
+    // Fixed point: the paper's size, and n = 10 for Q31, Const only (the inputs are O(1), P(0) ≈ 1e4
+    // fits). Q15 at n = 10 loses positive definiteness of P within 11 updates on these inputs (its
+    // 15 fractional bits do not resolve the shrinking P; docs/numerics.md, "Fixed point"), so it has
+    // no n = 10 id: the trajectory check below would stop the bench.
+    sizes::<Q31, _>(g, Const::<3>, "3");
+    sizes::<Q31, _>(g, Const::<10>, "10");
+    sizes::<Q15, _>(g, Const::<3>, "3");
 }
 
 fn config() -> Criterion {
