@@ -113,7 +113,7 @@ impl<T: Real> Kernel<T> {
     pub(crate) fn new<F: RlsForm>(s: KernelSettings, p0_delta: &[f64]) -> Result<Self, FdiError> {
         s.check()?;
         let n2 = p0_delta.len();
-        let n = (n2 as f64).sqrt().round() as usize;
+        let n = n2.isqrt();
         if n * n != n2 || n == 0 {
             return Err(FdiError::DimensionMismatch {
                 what: "P(0)",
