@@ -60,17 +60,7 @@ pub fn calibrate_with(
         return Ok(None);
     };
     let runs = plan.runs as u64;
-    // Copies that never alarm: no alarm also means no restart, so a sequential test's statistic path
-    // is the unrestarted one.
-    let never = Threshold::Calibrated(Bounds::two_sided(f64::NEG_INFINITY, f64::INFINITY));
-    let bank: Vec<BankEntry> = exp
-        .tests
-        .iter()
-        .map(|t| BankEntry {
-            test: t.clone(),
-            threshold: never,
-        })
-        .collect();
+    let bank = never_alarming_bank(exp);
     let bar = progress.bar(runs, "calibration");
     let fresh = || -> Result<Vec<Calibrator>, AppError> {
         bank.iter()
@@ -205,15 +195,7 @@ pub fn calibrate_on_segment(
     control: &crate::api::Control,
 ) -> Result<SegmentCalibration, AppError> {
     control.check()?;
-    let never = Threshold::Calibrated(Bounds::two_sided(f64::NEG_INFINITY, f64::INFINITY));
-    let bank: Vec<BankEntry> = exp
-        .tests
-        .iter()
-        .map(|t| BankEntry {
-            test: t.clone(),
-            threshold: never,
-        })
-        .collect();
+    let bank = never_alarming_bank(exp);
     let mut det = exp.factory.make(&bank)?;
     let len = (plan.end - plan.start) as usize;
     let mut col = SegmentCollector {
@@ -277,4 +259,17 @@ pub fn calibrate_on_segment(
         });
     }
     Ok(SegmentCalibration { bounds, tests })
+}
+
+/// The experiment's tests as copies that never alarm: no alarm also means no restart, so a
+/// sequential test's statistic path is the unrestarted one — what calibration must record.
+fn never_alarming_bank(exp: &Experiment) -> Vec<BankEntry> {
+    let never = Threshold::Calibrated(Bounds::two_sided(f64::NEG_INFINITY, f64::INFINITY));
+    exp.tests
+        .iter()
+        .map(|t| BankEntry {
+            test: t.clone(),
+            threshold: never,
+        })
+        .collect()
 }

@@ -64,8 +64,8 @@ use serde::Serialize;
 
 use fdi_traits::{FdiError, Real};
 
-use super::PaperModel;
 use super::exact::{self, BinaryPoint, FixedFormat, FixedPoleError, PolyForm};
+use super::{PaperModel, num};
 use crate::error::AppError;
 use crate::output::Staged;
 use crate::plot::{Line, Panel, file_name, save};
@@ -1230,16 +1230,6 @@ impl FixedReport {
             g.delta_drift_at_default_guard_lsb
         );
         s
-    }
-}
-
-fn num(x: f64) -> String {
-    if x.is_nan() {
-        "NaN".into()
-    } else if x.is_infinite() {
-        if x > 0.0 { "inf".into() } else { "-inf".into() }
-    } else {
-        format!("{x:e}")
     }
 }
 

@@ -832,7 +832,8 @@ fn cases() -> [(Realisation, bool); 6] {
 // Outputs
 // ---------------------------------------------------------------------------------------------
 
-fn num(x: f64) -> String {
+/// A CSV cell of the word-length outputs: `NaN`, `inf`, `-inf` or the shortest exponent form.
+pub(super) fn num(x: f64) -> String {
     if x.is_nan() {
         "NaN".into()
     } else if x.is_infinite() {
