@@ -60,7 +60,7 @@ use core::marker::PhantomData;
 
 use alloc::format;
 
-use fdi_traits::{FdiError, Form, OperatorForm, Real};
+use fdi_traits::{Arith, FdiError, Form, OperatorForm, Real};
 
 /// The filter state of one signal (internal layout depends on the form; read it with
 /// [`Svf::output`]).
@@ -69,16 +69,27 @@ pub struct SvfState<T, const N: usize> {
     w: [T; N],
 }
 
-impl<T: Real, const N: usize> SvfState<T, N> {
+impl<S: Arith, const N: usize> SvfState<S, N> {
     /// The state at rest (all zero).
     pub fn zero() -> Self {
-        SvfState { w: [T::zero(); N] }
+        SvfState {
+            w: [S::splat_lit(0.0); N],
+        }
     }
 
     /// The raw internal state: x for `Delta`/`Shift`, the stored outputs
     /// [s_f(k+n−1), …, s_f(k)] for `DirectForm`.
-    pub fn raw(&self) -> &[T; N] {
+    pub fn raw(&self) -> &[S; N] {
         &self.w
+    }
+
+    /// Keeps lane `i` of `self` where bit `i` of `mask` is set and takes lane `i` of `old`
+    /// elsewhere (a lock-step hold of the lanes whose sample was missing).
+    #[inline(always)]
+    pub fn keep_where(&mut self, mask: fdi_traits::Mask, old: &Self) {
+        for (x, o) in self.w.iter_mut().zip(old.w.iter()) {
+            *x = S::select(mask, *x, *o);
+        }
     }
 }
 
@@ -251,38 +262,41 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
     }
 
     /// Advances the state by one sample with input `s` (no allocation, no branch on the form at run
-    /// time).
+    /// time). Generic over the [`Arith`] whose lanes are `T`: the scalar state (`S = T`) and `W`
+    /// runs in lock-step ([`fdi_traits::Lanes`]) run this one kernel, lane `i` bit for bit the
+    /// scalar computation on lane `i`'s input.
     #[inline(always)]
-    pub fn step(&self, st: &mut SvfState<T, N>, s: T) {
+    pub fn step<S: Arith<Elem = T>>(&self, st: &mut SvfState<S, N>, s: S) {
         let x = &mut st.w;
+        let dt = S::splat(self.dt_t);
         match F::KIND {
             OperatorForm::Delta => {
                 // increment δ^n s_f = s − Σ e_j x_j, then x ← x + dt·δx (rows 2..n: δx_i = x_{i−1})
                 let mut acc = s;
                 for j in 0..N {
-                    acc -= self.e[j] * x[j];
+                    acc -= S::splat(self.e[j]) * x[j];
                 }
                 for i in (1..N).rev() {
-                    x[i] += self.dt_t * x[i - 1];
+                    x[i] += dt * x[i - 1];
                 }
-                x[0] += self.dt_t * acc;
+                x[0] += dt * acc;
             }
             OperatorForm::Shift => {
                 // x ← (I + dt Ē) x + dt β s
-                let mut acc = self.dt_t * s;
+                let mut acc = dt * s;
                 for j in 0..N {
-                    acc += self.row0[j] * x[j];
+                    acc += S::splat(self.row0[j]) * x[j];
                 }
                 for i in (1..N).rev() {
-                    x[i] += self.dt_t * x[i - 1];
+                    x[i] += dt * x[i - 1];
                 }
                 x[0] = acc;
             }
             OperatorForm::DirectForm => {
                 // w = [s_f(k+n−1), …, s_f(k)]: s_f(k+n) = −Σ_j c_j s_f(k+j) + dt^n s(k)
-                let mut acc = self.gain * s;
+                let mut acc = S::splat(self.gain) * s;
                 for j in 0..N {
-                    acc -= self.c[j] * x[j];
+                    acc -= S::splat(self.c[j]) * x[j];
                 }
                 for i in (1..N).rev() {
                     x[i] = x[i - 1];
@@ -296,21 +310,23 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
     /// arithmetic), each entry times σ^{i+1} with a time scale (module docs). For `DirectForm` the
     /// derivatives are forward difference quotients of the stored outputs.
     #[inline(always)]
-    pub fn output(&self, st: &SvfState<T, N>) -> [T; N] {
+    pub fn output<S: Arith<Elem = T>>(&self, st: &SvfState<S, N>) -> [S; N] {
         match F::KIND {
             OperatorForm::Delta | OperatorForm::Shift => st.w,
             OperatorForm::DirectForm => {
                 // d holds s_f(k), s_f(k+1), …, s_f(k+n−1) (ascending time); after j passes of
                 // forward differencing d[0] = Δʲ s_f(k)/dtʲ.
-                let mut d = [T::zero(); N];
+                let zero = S::splat(T::zero());
+                let mut d = [zero; N];
                 for i in 0..N {
                     d[i] = st.w[N - 1 - i];
                 }
-                let mut out = [T::zero(); N];
+                let mut out = [zero; N];
                 out[N - 1] = d[0];
+                let inv_dt = S::splat(self.inv_dt);
                 for j in 1..N {
                     for i in 0..N - j {
-                        d[i] = (d[i + 1] - d[i]) * self.inv_dt;
+                        d[i] = (d[i + 1] - d[i]) * inv_dt;
                     }
                     out[N - 1 - j] = d[0];
                 }
@@ -321,7 +337,7 @@ impl<T: Real, F: Form, const N: usize> Svf<T, F, N> {
 
     /// s_f(k), the lowest-order filtered signal (the last entry of [`Svf::output`]), cheaply.
     #[inline(always)]
-    pub fn filtered(&self, st: &SvfState<T, N>) -> T {
+    pub fn filtered<S: Arith<Elem = T>>(&self, st: &SvfState<S, N>) -> S {
         st.w[N - 1]
     }
 }

@@ -406,6 +406,16 @@ where
             c => chain::scaling(c))
     }
 
+    fn lane_kernel(&self) -> Option<crate::LaneModifier<T>> {
+        match self {
+            AnyModifier::Exp(m) => CovarianceModifier::<T, Np>::lane_kernel(m),
+            AnyModifier::NoModification => {
+                CovarianceModifier::<T, Np>::lane_kernel(&NoModification)
+            }
+            _ => None,
+        }
+    }
+
     #[inline(always)]
     fn modify(
         &mut self,

@@ -124,6 +124,7 @@ pub mod fixed_point;
 mod form;
 mod guard;
 mod iv;
+mod lanes;
 mod linalg;
 pub mod modifier;
 pub mod modifiers;
@@ -136,8 +137,10 @@ pub use els::{Els, ElsConfig, MAX_NOISE_ORDER};
 pub use equivalence::{ShiftEquivalent, shift_equivalent};
 pub use form::{RlsForm, form_name};
 pub use iv::{Iv, IvConfig, MAX_FILTERS};
+pub use lanes::{LaneFallback, RlsLanes};
 pub use modifier::{
-    Activity, Chain, CovarianceModifier, Gain, ModifyCtx, NoModification, Scaling, Setup,
+    Activity, Chain, CovarianceModifier, Gain, LaneModifier, ModifyCtx, NoModification, Scaling,
+    Setup,
 };
 pub use modifiers::{
     ConstantTrace, Directional, EigenvalueBounds, ExpForgetting, Forgetting, Normalised,

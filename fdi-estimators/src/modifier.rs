@@ -96,6 +96,19 @@ pub enum Scaling<T> {
 }
 
 impl<T: Real> Scaling<T> {
+    /// The same scaling with its constant splat to every lane of `S` (lock-step lanes,
+    /// [`RlsLanes`](crate::RlsLanes)).
+    #[inline(always)]
+    pub fn splat<S: fdi_traits::Arith<Elem = T>>(self) -> Scaling<S> {
+        match self {
+            Scaling::None => Scaling::None,
+            Scaling::Increment(r) => Scaling::Increment(S::splat(r)),
+            Scaling::Factor(f) => Scaling::Factor(S::splat(f)),
+        }
+    }
+}
+
+impl<T: fdi_traits::Arith> Scaling<T> {
     /// Applies the scaling to one value.
     #[inline(always)]
     pub fn apply(self, x: T) -> T {
@@ -112,7 +125,7 @@ impl<T: Real> Scaling<T> {
     pub fn coefficient(self, kappa: T) -> T {
         match self {
             Scaling::None => kappa,
-            Scaling::Increment(r) => kappa * (T::one() + r),
+            Scaling::Increment(r) => kappa * (T::splat_lit(1.0) + r),
             Scaling::Factor(f) => kappa * f,
         }
     }
@@ -126,6 +139,16 @@ impl<T: Real> Scaling<T> {
             Scaling::Factor(f) => xs.iter_mut().for_each(|x| *x *= f),
         }
     }
+}
+
+/// A modifier's whole action when it is an elementwise scaling of P and a shift weight
+/// ([`CovarianceModifier::lane_kernel`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LaneModifier<T> {
+    /// Hook 4.
+    pub scaling: Scaling<T>,
+    /// Hook 2.
+    pub shift_weight: T,
 }
 
 /// Guard activity of one `modify` call, added to the estimator's
@@ -256,6 +279,16 @@ where
         Scaling::None
     }
 
+    /// The lock-step form of this modifier, if it has one (default `None`: the lanes engine runs
+    /// an estimator with this modifier through the scalar engine). `Some` promises that the
+    /// normaliser is Γ, the downdate is κ, `modify` is a no-op and the whole modification is the
+    /// returned scaling and shift weight — then [`RlsLanes`](crate::RlsLanes) reproduces
+    /// [`Rls`](crate::Rls) bit for bit.
+    #[inline]
+    fn lane_kernel(&self) -> Option<LaneModifier<T>> {
+        None
+    }
+
     /// Hook 5: Ω, applied to P after the downdate and the scaling (default: nothing).
     #[inline(always)]
     fn modify(
@@ -283,6 +316,13 @@ where
 
     fn bind(&mut self, _setup: &Setup<'_, T, Np>) -> Result<(), FdiError> {
         Ok(())
+    }
+
+    fn lane_kernel(&self) -> Option<LaneModifier<T>> {
+        Some(LaneModifier {
+            scaling: Scaling::None,
+            shift_weight: T::one(),
+        })
     }
 }
 

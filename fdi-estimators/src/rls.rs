@@ -4,8 +4,8 @@ use alloc::borrow::Cow;
 use core::marker::PhantomData;
 
 use fdi_traits::{
-    Delta, Estimator, FdiError, GuardCounters, Innovation, PMat, PVec, ParamAlloc, Real,
-    Regression, Shift,
+    Arith, Delta, Estimator, FdiError, GuardCounters, Innovation, Mask, PMat, PVec, ParamAlloc,
+    Real, Regression, Shift,
 };
 use nalgebra::{DefaultAllocator, Dim};
 
@@ -86,15 +86,63 @@ const MIRROR_MAX: usize = 16;
 /// p_ij = p_ji bit for bit, so x_ji is x_ij recomputed, not copied): the same result as computing
 /// the upper triangle and mirroring it, without the strided mirror pass. Returns true if every
 /// element is finite (a separate contiguous AND reduction, which vectorises).
+///
+/// Generic over [`Arith`]: the scalar estimator (`T`) and the lock-step lanes
+/// ([`RlsLanes`](crate::RlsLanes)) run this one pass; the returned mask has bit i set iff lane i of
+/// every element is finite.
 #[inline(always)]
-fn symmetric_body<T: Real>(p: &[T], pn: &mut [T], g: &[T], kp: T, a: impl Fn(T) -> T) -> bool {
+pub(crate) fn symmetric_body<T: Arith>(
+    p: &[T],
+    pn: &mut [T],
+    g: &[T],
+    kp: T,
+    a: impl Fn(T) -> T,
+) -> Mask {
     let n = g.len();
     for ((pcol, ncol), &gj) in p.chunks_exact(n).zip(pn.chunks_exact_mut(n)).zip(g) {
         for ((x, &pij), &gi) in ncol.iter_mut().zip(pcol).zip(g) {
             *x = a(pij) - kp * (gi * gj);
         }
     }
-    linalg::all_finite(pn)
+    finite_mask_of(pn)
+}
+
+/// Bit i set iff lane i of every element is finite.
+#[inline(always)]
+pub(crate) fn finite_mask_of<T: Arith>(xs: &[T]) -> Mask {
+    let mut ok = T::all();
+    for &x in xs {
+        ok &= x.finite_mask();
+    }
+    ok
+}
+
+/// `init + Σ a_i·b_i`, left to right (the order every caller relies on for bit-identical results).
+#[inline(always)]
+pub(crate) fn dot_from<T: Arith>(init: T, a: &[T], b: &[T]) -> T {
+    let mut acc = init;
+    for (&x, &y) in a.iter().zip(b) {
+        acc += x * y;
+    }
+    acc
+}
+
+/// `a_0·b_0 + Σ_{i≥1} a_i·b_i`, left to right.
+#[inline(always)]
+pub(crate) fn dot<T: Arith>(a: &[T], b: &[T]) -> T {
+    dot_from(a[0] * b[0], &a[1..], &b[1..])
+}
+
+/// The θ̂ candidate `h_i = θ_i + ke·g_i`; returns the finite mask.
+#[inline(always)]
+pub(crate) fn theta_candidate<T: Arith>(h: &mut [T], theta: &[T], g: &[T], ke: T) -> Mask {
+    let mut finite = T::all();
+    for ((hi, &ti), &gi) in h.iter_mut().zip(theta).zip(g) {
+        let v = ti + ke * gi;
+        finite &= v.finite_mask();
+        *hi = v;
+    }
+    finite
 }
 
 /// The textbook pass: `x_ij = a(p_ij) − (a(κP)·g_i)·h_j`, with h = g (Naive) or h = φᵀP (NaiveRow).
@@ -109,9 +157,10 @@ fn naive_body<T: Real>(p: &[T], pn: &mut [T], g: &[T], h: &[T], kp: T, a: impl F
     linalg::all_finite(pn)
 }
 
-/// g = Pφ as a sum of columns (contiguous, vectorisable).
+/// g = Pφ as a sum of columns (contiguous, vectorisable); generic over [`Arith`] like
+/// [`symmetric_body`].
 #[inline(always)]
-fn matvec_body<T: Real>(p: &[T], phi: &[T], g: &mut [T]) {
+pub(crate) fn matvec_body<T: Arith>(p: &[T], phi: &[T], g: &mut [T]) {
     let n = g.len();
     let f0 = phi[0];
     for (gi, &pi0) in g.iter_mut().zip(&p[..n]) {
@@ -146,7 +195,7 @@ where
     let (p, pn, g) = (p.as_slice(), pn.as_mut_slice(), g.as_slice());
     let n = g.len();
     if n > MIRROR_MAX {
-        return symmetric_body(p, pn, g, kp, a);
+        return symmetric_body(p, pn, g, kp, a) != 0;
     }
     // Mid sizes: the upper triangle, then mirrored (half the arithmetic; the strided copy is cheap
     // while P fits in a few cache lines). Bit-identical to the full pass.
@@ -204,7 +253,7 @@ where
 {
     let small = g.len() <= INLINE_MAX;
     match (h, small) {
-        (None, true) => symmetric_body(p.as_slice(), pn.as_mut_slice(), g.as_slice(), kp, a),
+        (None, true) => symmetric_body(p.as_slice(), pn.as_mut_slice(), g.as_slice(), kp, a) != 0,
         (None, false) => symmetric_outlined(p, pn, g, kp, a),
         (Some(h), true) => naive_body(
             p.as_slice(),
@@ -284,12 +333,7 @@ where
         };
 
         // ε = y − φᵀθ̂
-        let th = self.theta.as_slice();
-        let mut yhat = phi[0] * th[0];
-        for (&f, &t) in phi[1..].iter().zip(&th[1..]) {
-            yhat += f * t;
-        }
-        let e = reg.y - yhat;
+        let e = reg.y - dot(phi, self.theta.as_slice());
 
         // g = Pφ; NaiveRow also needs h = φᵀP, computed from P as the textbook does.
         if n <= INLINE_MAX {
@@ -311,10 +355,7 @@ where
         let g = self.g.as_slice();
         // s = φᵀg for the checks, and den/c = w/c + φᵀg accumulated separately with w/c first, so
         // the loop-carried chain has one addition fewer than computing s and then adding w/c.
-        let mut s = phi[0] * g[0];
-        for (&f, &gi) in phi[1..].iter().zip(&g[1..]) {
-            s += f * gi;
-        }
+        let s = dot(phi, g);
         // φᵀPφ ≥ 0 for a positive semidefinite P; NaN and +inf fail too.
         guard::quadratic_form(s)?;
 
@@ -327,10 +368,7 @@ where
             let w = gamma_e * self.modifier.shift_weight();
             (w, w, T::one())
         };
-        let mut den_c = w_over_c;
-        for (&f, &gi) in phi.iter().zip(g) {
-            den_c += f * gi;
-        }
+        let den_c = dot_from(w_over_c, phi, g);
         let kappa = self.cfg.alpha / den_c;
         let den = c * den_c;
         let kp = self.modifier.downdate(kappa, Gain { cs: c * s, w });
@@ -399,17 +437,7 @@ where
         let ke = kappa * e;
         {
             let h = self.h.as_mut_slice();
-            let mut finite = true;
-            for ((hi, &ti), &gi) in h
-                .iter_mut()
-                .zip(self.theta.as_slice())
-                .zip(self.g.as_slice())
-            {
-                let v = ti + ke * gi;
-                finite &= v.is_finite();
-                *hi = v;
-            }
-            if !finite {
+            if theta_candidate(h, self.theta.as_slice(), self.g.as_slice(), ke) == 0 {
                 return Err(guard::theta_diverged(h, reg.k));
             }
         }

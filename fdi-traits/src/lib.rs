@@ -86,6 +86,7 @@
 
 extern crate alloc;
 
+pub mod arith;
 pub mod dims;
 pub mod error;
 pub mod estimator;
@@ -101,6 +102,7 @@ pub mod structure;
 #[cfg(feature = "testing")]
 pub mod testing;
 
+pub use arith::{Arith, Lanes, Mask};
 pub use dims::{PMat, PVec, ParamAlloc};
 pub use error::FdiError;
 pub use estimator::Estimator;

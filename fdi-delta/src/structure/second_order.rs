@@ -11,7 +11,7 @@ use alloc::format;
 use core::marker::PhantomData;
 
 use fdi_traits::{
-    FdiError, Form, ModelStructure, PVec, ParamAlloc, Real, Regression, StructureInfo,
+    Arith, FdiError, Form, Mask, ModelStructure, PVec, ParamAlloc, Real, Regression, StructureInfo,
 };
 use nalgebra::{DefaultAllocator, DimName};
 
@@ -44,14 +44,37 @@ impl Default for SecondOrderConfig {
     }
 }
 
-/// Per-run filter state of [`SecondOrder`].
+/// Per-run filter state of [`SecondOrder`] (`T` a [`Real`]), or of `W` runs in lock-step (`T` a
+/// [`Lanes`](fdi_traits::Lanes) of the structure's scalar; [`SecondOrder::regress_lanes`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SecondOrderState<T: Real> {
+pub struct SecondOrderState<T: Arith> {
     y: SvfState<T, 2>,
     u: SvfState<T, 2>,
     pre: SvfState<T, 1>,
     off: SvfState<T, 2>,
     off_pre: SvfState<T, 1>,
+}
+
+impl<S: Arith> SecondOrderState<S> {
+    /// The state at rest (all zero): the initial state of every run (SPEC 3.4).
+    pub fn zero() -> Self {
+        SecondOrderState {
+            y: SvfState::zero(),
+            u: SvfState::zero(),
+            pre: SvfState::zero(),
+            off: SvfState::zero(),
+            off_pre: SvfState::zero(),
+        }
+    }
+
+    #[inline(always)]
+    fn keep_where(&mut self, mask: Mask, old: &Self) {
+        self.y.keep_where(mask, &old.y);
+        self.u.keep_where(mask, &old.u);
+        self.pre.keep_where(mask, &old.pre);
+        self.off.keep_where(mask, &old.off);
+        self.off_pre.keep_where(mask, &old.off_pre);
+    }
 }
 
 impl<T: Real> SecondOrderState<T> {
@@ -197,6 +220,68 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
         Ok(self)
     }
 
+    /// The per-sample regression of SPEC 3.4, written once for one run (`S = T`, what
+    /// [`ModelStructure::regress`] calls) and for `W` runs in lock-step (`S` a
+    /// [`Lanes`](fdi_traits::Lanes) of `T`): returns φ(k) (the first `Np` entries; the offset
+    /// regressor is entry 3) from states holding data up to k − 1, then advances the filters with
+    /// (u(k), y(k)), and the mask of the lanes whose sample was finite. A lane whose u or y is not
+    /// finite holds every filter state (the NaN policy; its target is the caller's NaN), bit for
+    /// bit what the scalar run does.
+    #[inline(always)]
+    pub fn regress_lanes<S: Arith<Elem = T>>(
+        &self,
+        st: &mut SecondOrderState<S>,
+        u: S,
+        y: S,
+    ) -> ([S; 4], Mask) {
+        // (3) φ(k) from states holding data up to k − 1
+        let xy = self.svf.output(&st.y);
+        let zero = S::splat_lit(0.0);
+        let off = if O::ON {
+            self.svf.filtered(&st.off)
+        } else {
+            zero
+        };
+        let phi = [xy[0], xy[1], self.svf.filtered(&st.u), off];
+        let ok = u.finite_mask() & y.finite_mask();
+        if ok == 0 {
+            return (phi, ok);
+        }
+        if ok == S::all() {
+            self.advance(st, u, y);
+        } else {
+            let old = *st;
+            self.advance(st, u, y);
+            st.keep_where(ok, &old);
+        }
+        (phi, ok)
+    }
+
+    /// (5) advance: y filter with y(k), input SVF with u_p(k), then the prefilter with u(k).
+    #[inline(always)]
+    fn advance<S: Arith<Elem = T>>(&self, st: &mut SecondOrderState<S>, u: S, y: S) {
+        let one = S::splat_lit(1.0);
+        self.svf.step(&mut st.y, y);
+        match &self.pre {
+            Some(p) => {
+                let up = p.filtered(&st.pre);
+                self.svf.step(&mut st.u, up);
+                p.step(&mut st.pre, u);
+                if O::ON {
+                    let op = p.filtered(&st.off_pre);
+                    self.svf.step(&mut st.off, op);
+                    p.step(&mut st.off_pre, one);
+                }
+            }
+            None => {
+                self.svf.step(&mut st.u, u);
+                if O::ON {
+                    self.svf.step(&mut st.off, one);
+                }
+            }
+        }
+    }
+
     /// The configuration.
     pub fn config(&self) -> &SecondOrderConfig {
         &self.cfg
@@ -257,13 +342,7 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
     }
 
     fn init_state(&self) -> SecondOrderState<T> {
-        SecondOrderState {
-            y: SvfState::zero(),
-            u: SvfState::zero(),
-            pre: SvfState::zero(),
-            off: SvfState::zero(),
-            off_pre: SvfState::zero(),
-        }
+        SecondOrderState::zero()
     }
 
     #[inline]
@@ -271,44 +350,14 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
     where
         DefaultAllocator: ParamAlloc<O::Np3>,
     {
-        // (3) φ(k) from states holding data up to k − 1
-        let xy = self.svf.output(&st.y);
+        let (r, ok) = self.regress_lanes(st, u, y);
         let mut phi = PVec::<T, O::Np3>::zeros();
-        phi[0] = xy[0];
-        phi[1] = xy[1];
-        phi[2] = self.svf.filtered(&st.u);
-        if O::ON {
-            phi[3] = self.svf.filtered(&st.off);
+        for (p, x) in phi.iter_mut().zip(r) {
+            *p = x;
         }
         // NaN policy (docs/numerics.md): a non-finite sample never enters a filter state; the
         // filters hold and the target is NaN, so the estimator refuses sample k by name.
-        if !(u.is_finite() && y.is_finite()) {
-            return Regression {
-                k,
-                phi,
-                y: T::lit(f64::NAN),
-            };
-        }
-        // (5) advance: y filter with y(k), input SVF with u_p(k), then the prefilter with u(k)
-        self.svf.step(&mut st.y, y);
-        match &self.pre {
-            Some(p) => {
-                let up = p.filtered(&st.pre);
-                self.svf.step(&mut st.u, up);
-                p.step(&mut st.pre, u);
-                if O::ON {
-                    let op = p.filtered(&st.off_pre);
-                    self.svf.step(&mut st.off, op);
-                    p.step(&mut st.off_pre, T::one());
-                }
-            }
-            None => {
-                self.svf.step(&mut st.u, u);
-                if O::ON {
-                    self.svf.step(&mut st.off, T::one());
-                }
-            }
-        }
+        let y = if ok == 0 { T::lit(f64::NAN) } else { y };
         Regression { k, phi, y }
     }
 

@@ -221,6 +221,13 @@ where
             Action::Scale { inv } => Scaling::Factor(inv),
         }
     }
+
+    fn lane_kernel(&self) -> Option<crate::LaneModifier<T>> {
+        Some(crate::LaneModifier {
+            scaling: CovarianceModifier::<T, Np>::scaling(self),
+            shift_weight: self.weight,
+        })
+    }
 }
 
 /// **The paper's printed eq. 13, which is a typo** — kept only to compare against (SPEC 4.1, 10.5).
