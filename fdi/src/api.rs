@@ -916,6 +916,7 @@ mod tests {
             threads: Some(1),
             shard: (0, 1),
             progress: Progress::new(true),
+            engine: crate::montecarlo::Engine::Scalar,
         };
         let e = crate::montecarlo::simulate_with(&reg, &exp, &opts, &c).unwrap_err();
         assert!(is_cancelled(&e), "{e}");

@@ -32,17 +32,76 @@ where
     model: M,
     state: M::State,
     est: E,
-    tests: Vec<Box<dyn ResidualTest<M::T>>>,
+    post: Post<M::T>,
+    missing: u64,
+    /// [u_s, y_s] of the structure's coordinates (the ADC divides by them).
+    scale: [f64; 2],
+    uses_excitation: bool,
+}
+
+/// What follows the estimator update in a sample — the bank of residual tests and the f64 views
+/// observers read — shared by [`Detector::step_excited`] and the lock-step lanes engine
+/// (`crate::lanes`), which feeds it each lane's φ, innovation and θ̂.
+pub(crate) struct Post<T: Real> {
+    tests: Vec<Box<dyn ResidualTest<T>>>,
     decisions: Vec<Decision>,
     model_params: Vec<f64>,
     phi64: Vec<f64>,
     theta64: Vec<f64>,
     eps: f64,
-    missing: u64,
     needs_cov: bool,
-    /// [u_s, y_s] of the structure's coordinates (the ADC divides by them).
-    scale: [f64; 2],
-    uses_excitation: bool,
+    y_scale: f64,
+}
+
+impl<T: Real> Post<T> {
+    /// Whether a test of the bank reads the covariance.
+    pub(crate) fn needs_cov(&self) -> bool {
+        self.needs_cov
+    }
+
+    /// The tests' update with sample k's innovation and θ̂ (and P if a test needs it), then the
+    /// f64 views of the step.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub(crate) fn finish<M: ModelStructure<T = T>>(
+        &mut self,
+        model: &M,
+        k: u64,
+        missing: bool,
+        phi: &[T],
+        innov: Innovation<T>,
+        theta: &PVec<T, M::Np>,
+        cov: Option<&PMat<T, M::Np>>,
+    ) -> StepView<'_>
+    where
+        DefaultAllocator: ParamAlloc<M::Np>,
+    {
+        for (o, x) in self.phi64.iter_mut().zip(phi.iter()) {
+            *o = x.to_f64();
+        }
+        self.eps = innov.error.to_f64() * self.y_scale;
+        let obs = Observation {
+            innovation: innov,
+            theta: theta.as_slice(),
+            covariance: cov.map(|c| c.as_slice()),
+        };
+        for (t, d) in self.tests.iter_mut().zip(self.decisions.iter_mut()) {
+            *d = t.update(&obs);
+        }
+        model.model_parameters(theta, &mut self.model_params);
+        for (o, x) in self.theta64.iter_mut().zip(theta.iter()) {
+            *o = x.to_f64();
+        }
+        StepView {
+            k,
+            missing,
+            eps: self.eps,
+            phi: &self.phi64,
+            theta: &self.theta64,
+            model: &self.model_params,
+            decisions: &self.decisions,
+        }
+    }
 }
 
 /// What one sample produced, borrowed from the detector (valid until the next step). φ and θ̂ are
@@ -80,17 +139,20 @@ where
         let uses_excitation = est.uses_excitation();
         let n = est.theta().len();
         Detector {
-            decisions: vec![Decision::Warmup; tests.len()],
-            model_params: vec![0.0; n_model],
+            post: Post {
+                decisions: vec![Decision::Warmup; tests.len()],
+                model_params: vec![0.0; n_model],
+                tests,
+                phi64: vec![0.0; n],
+                theta64: vec![0.0; n],
+                eps: f64::NAN,
+                needs_cov,
+                y_scale: scale[1],
+            },
             model,
             state,
             est,
-            tests,
-            phi64: vec![0.0; n],
-            theta64: vec![0.0; n],
-            eps: f64::NAN,
             missing: 0,
-            needs_cov,
             scale,
             uses_excitation,
         }
@@ -129,7 +191,11 @@ where
 
     /// Names of the tests in the bank, in order.
     pub fn test_names(&self) -> Vec<String> {
-        self.tests.iter().map(|t| t.name().to_string()).collect()
+        self.post
+            .tests
+            .iter()
+            .map(|t| t.name().to_string())
+            .collect()
     }
 
     /// Physical parameters of a θ given as f64 values (e.g. a window mean of θ̂), through the
@@ -207,37 +273,32 @@ where
         } else {
             self.est.update(&reg)?
         };
-        for (o, x) in self.phi64.iter_mut().zip(reg.phi.iter()) {
-            *o = x.to_f64();
-        }
-        self.eps = innov.error.to_f64() * self.scale[1];
         let theta = self.est.theta();
-        let cov = if self.needs_cov {
+        let cov = if self.post.needs_cov {
             Some(self.est.covariance())
         } else {
             None
         };
-        let obs = Observation {
-            innovation: innov,
-            theta: theta.as_slice(),
-            covariance: cov.as_deref().map(|c| c.as_slice()),
-        };
-        for (t, d) in self.tests.iter_mut().zip(self.decisions.iter_mut()) {
-            *d = t.update(&obs);
-        }
-        self.model.model_parameters(theta, &mut self.model_params);
-        for (o, x) in self.theta64.iter_mut().zip(theta.iter()) {
-            *o = x.to_f64();
-        }
-        Ok(StepView {
+        Ok(self.post.finish(
+            &self.model,
             k,
             missing,
-            eps: self.eps,
-            phi: &self.phi64,
-            theta: &self.theta64,
-            model: &self.model_params,
-            decisions: &self.decisions,
-        })
+            reg.phi.as_slice(),
+            innov,
+            theta,
+            cov.as_deref(),
+        ))
+    }
+
+    /// The parts the lock-step lanes engine drives: the structure, the ADC scale, the
+    /// post-processing (tests and views) and the missing-sample counter.
+    pub(crate) fn lane_parts(&mut self) -> (&M, [f64; 2], &mut Post<M::T>, &mut u64) {
+        (&self.model, self.scale, &mut self.post, &mut self.missing)
+    }
+
+    /// True when the estimator reads the excitation (no lock-step form).
+    pub(crate) fn uses_excitation(&self) -> bool {
+        self.uses_excitation
     }
 }
 

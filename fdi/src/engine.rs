@@ -132,6 +132,14 @@ pub trait DetectorFactory: Send + Sync {
     fn n_params(&self) -> usize;
     /// A fresh detector with the given bank of residual tests.
     fn make(&self, bank: &[BankEntry]) -> Result<Box<dyn RunDetector>, AppError>;
+    /// A fresh group of [`crate::lanes::WIDTH`] runs in lock-step with the given bank, or `None`
+    /// when this choice has no lock-step form (then the lanes engine runs it scalar).
+    fn make_group(
+        &self,
+        _bank: &[BankEntry],
+    ) -> Result<Option<Box<dyn crate::lanes::GroupDetector>>, AppError> {
+        Ok(None)
+    }
 }
 
 /// One run's detector, type-erased: the loop over samples runs inside, monomorphised.
@@ -186,9 +194,14 @@ struct ChoiceFactory {
     info: StructureInfo,
     n_params: usize,
     make: MakeFn,
+    make_group: MakeGroupFn,
 }
 
 type MakeFn = fn(&ModelChoice, &[BankEntry]) -> Result<Box<dyn RunDetector>, AppError>;
+type MakeGroupFn = fn(
+    &ModelChoice,
+    &[BankEntry],
+) -> Result<Option<Box<dyn crate::lanes::GroupDetector>>, AppError>;
 
 impl DetectorFactory for ChoiceFactory {
     fn info(&self) -> &StructureInfo {
@@ -199,6 +212,12 @@ impl DetectorFactory for ChoiceFactory {
     }
     fn make(&self, bank: &[BankEntry]) -> Result<Box<dyn RunDetector>, AppError> {
         (self.make)(&self.choice, bank)
+    }
+    fn make_group(
+        &self,
+        bank: &[BankEntry],
+    ) -> Result<Option<Box<dyn crate::lanes::GroupDetector>>, AppError> {
+        (self.make_group)(&self.choice, bank)
     }
 }
 
@@ -418,6 +437,38 @@ fn make<Ss: StructureList, Es: EstimatorList>(
     Ok(Box::new(Counted { det, base }))
 }
 
+/// Boxes the detector as `Any`, for the lanes engine's downcast to the types it has a lock-step
+/// form of.
+struct AnyBoxed;
+
+impl DetectorVisitor for AnyBoxed {
+    type Output = Box<dyn std::any::Any>;
+    fn visit<M, E>(self, det: Detector<M, E>) -> Result<Self::Output, AppError>
+    where
+        M: ModelStructure + 'static,
+        M::T: Scalar,
+        E: Estimator<T = M::T, Np = M::Np> + 'static,
+        DefaultAllocator: ParamAlloc<M::Np>,
+    {
+        Ok(Box::new(det))
+    }
+}
+
+fn make_group<Ss: StructureList, Es: EstimatorList>(
+    c: &ModelChoice,
+    bank: &[BankEntry],
+) -> Result<Option<Box<dyn crate::lanes::GroupDetector>>, AppError> {
+    // Lock-step forms exist for f64 only (fixed point counts per-thread overflows, f32 is not
+    // grouped yet).
+    if c.scalar != ScalarName::F64 {
+        return Ok(None);
+    }
+    let dets = (0..crate::lanes::WIDTH)
+        .map(|_| visit_detector::<Ss, Es, _>(c, bank, AnyBoxed))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(crate::lanes::group(dets))
+}
+
 /// A detector that adds its thread's fixed-point overflows since `base` to its counters.
 struct Counted {
     det: Box<dyn RunDetector>,
@@ -492,5 +543,6 @@ pub fn factory<Ss: StructureList, Es: EstimatorList>(
         info: probe.info(),
         n_params: probe.n_params(),
         make: make::<Ss, Es>,
+        make_group: make_group::<Ss, Es>,
     }))
 }

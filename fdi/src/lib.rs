@@ -53,6 +53,7 @@ pub mod detector;
 pub mod engine;
 pub mod error;
 pub mod experiment;
+pub mod lanes;
 pub mod montecarlo;
 pub mod noise_bias;
 pub mod observe;

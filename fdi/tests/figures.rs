@@ -226,6 +226,7 @@ fn study(dir: &Path, text: &str, runs: u64) -> (montecarlo::Study, StudySummary)
         threads: None,
         shard: (0, 1),
         progress: Progress::new(true),
+        engine: fdi::montecarlo::Engine::Scalar,
     };
     let st = montecarlo::simulate(&reg, &exp, &opts).unwrap();
     let out = dir.join("out");

@@ -235,6 +235,7 @@ fn study_table_carries_the_overflow_column() {
         threads: Some(1),
         shard: (0, 1),
         progress: Progress::new(true),
+        engine: fdi::montecarlo::Engine::Scalar,
     };
     let study = simulate(&reg, &exp, &opts).unwrap();
     let t = study_table(&study);

@@ -247,9 +247,10 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 out,
                 quiet,
                 force,
+                engine,
                 ..
             } => study::montecarlo(
-                reg, &scenario, runs, seed, threads, &shard, &out, quiet, force,
+                reg, &scenario, runs, seed, threads, &shard, &out, quiet, force, engine,
             ),
             Command::Merge {
                 dirs,
@@ -519,6 +520,11 @@ pub enum Command {
         /// Also draw the power curve at the nominal thresholds (a second panel).
         #[arg(long)]
         nominal_panel: bool,
+        /// Engine: `scalar` (one run at a time) or `lanes` (groups of runs in lock-step where the
+        /// model choice has a lock-step form, docs/numerics.md); both give the same runs.csv and
+        /// summary.json except the summary's `engine` record.
+        #[arg(long, value_enum, default_value_t = crate::montecarlo::Engine::Scalar)]
+        engine: crate::montecarlo::Engine,
     },
     /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs;
     /// with --fixed the bit-true fixed-point sweep over the word length W.

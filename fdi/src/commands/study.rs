@@ -123,6 +123,7 @@ pub fn montecarlo(
     out: &Path,
     quiet: bool,
     force: bool,
+    engine: montecarlo::Engine,
 ) -> Result<(), AppError> {
     if let Some(t) = threads {
         // rayon would try to start every thread asked for.
@@ -150,6 +151,7 @@ pub fn montecarlo(
         threads,
         shard: parse_shard(shard)?,
         progress: Progress::new(quiet),
+        engine,
     };
     let t0 = std::time::Instant::now();
     let study = montecarlo::simulate(reg, &exp, &opts)?;
@@ -158,8 +160,17 @@ pub fn montecarlo(
     warn(&s);
     if !quiet {
         print_study(&s)?;
+        let engine = match engine {
+            montecarlo::Engine::Scalar => "scalar engine".to_string(),
+            montecarlo::Engine::Lanes => format!(
+                "lanes engine, {} lanes: {} groups in lock-step, {} scalar",
+                crate::lanes::WIDTH,
+                study.lane_groups[0],
+                study.lane_groups[1]
+            ),
+        };
         print(&format!(
-            "{} runs in {secs:.2} s ({:.0} runs/s); outputs in {}\n",
+            "{} runs in {secs:.2} s ({:.0} runs/s, {engine}); outputs in {}\n",
             study.rows.len(),
             study.rows.len() as f64 / secs,
             out.display()

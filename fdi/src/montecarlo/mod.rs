@@ -57,6 +57,50 @@ pub struct StudyOptions {
     pub shard: (u64, u64),
     /// Progress bars.
     pub progress: Progress,
+    /// Which engine runs the runs (results are the same; `summary.json` names it).
+    pub engine: Engine,
+}
+
+/// The engine of a study's runs (issue 13).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// One run at a time.
+    #[default]
+    Scalar,
+    /// Groups of [`crate::lanes::WIDTH`] runs in lock-step where the model choice has a lock-step
+    /// form ([`crate::lanes`]), the scalar engine for the rest; the same results.
+    Lanes,
+}
+
+/// The engine that ran a study, as `summary.json` and `shard.json` record it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EngineInfo {
+    /// `scalar` or `lanes`.
+    pub name: Engine,
+    /// Runs per lock-step group (1 for the scalar engine).
+    pub lane_width: u32,
+}
+
+impl EngineInfo {
+    /// The record of `engine`.
+    pub fn of(engine: Engine) -> EngineInfo {
+        EngineInfo {
+            name: engine,
+            lane_width: match engine {
+                Engine::Scalar => 1,
+                Engine::Lanes => crate::lanes::WIDTH as u32,
+            },
+        }
+    }
+}
+
+/// How a lanes study's groups ran: in lock-step, or (no lock-step form, or a group that left
+/// lock-step) through the scalar engine.
+#[derive(Debug, Default)]
+struct LaneStats {
+    grouped: std::sync::atomic::AtomicU64,
+    scalar: std::sync::atomic::AtomicU64,
 }
 
 /// The defaults a study applies to its scenario before resolving it — the command's and the
@@ -109,6 +153,10 @@ pub struct StudyMeta {
     pub point_values: Vec<Vec<f64>>,
     /// Calibrated region of each test, per point.
     pub thresholds: Vec<BTreeMap<String, Option<Region>>>,
+    /// The engine (absent in shards written before issue 13, and for a merge of shards that ran
+    /// different engines).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<EngineInfo>,
 }
 
 /// `shard.json`: a shard's place in its study.
@@ -179,6 +227,9 @@ pub struct Study {
     pub meta: StudyMeta,
     /// This shard (index, count).
     pub shard: (u64, u64),
+    /// Groups of runs the lanes engine ran in lock-step and through the scalar engine (both 0 for
+    /// the scalar engine, and for a study read back or merged); not written.
+    pub lane_groups: [u64; 2],
 }
 
 /// The sweep points of an experiment: (values of the swept keys, the experiment at that point).
@@ -216,6 +267,186 @@ struct PointResult {
     layout: Layout,
     rows: Vec<RunRow>,
     thresholds: BTreeMap<String, Option<Region>>,
+    lane_groups: [u64; 2],
+}
+
+/// What every run of a study point shares (the scalar and the lanes engine build each run's
+/// observers and row from it, so both produce the same rows).
+struct PointCtx<'a> {
+    exp: &'a Experiment,
+    point: usize,
+    n: usize,
+    dt: f64,
+    steps: u64,
+    kf: u64,
+    monitor: u64,
+    before: (u64, u64),
+    after: (u64, u64),
+    n_params: usize,
+    n_model: usize,
+    n_phys: usize,
+    whiten: Option<usize>,
+    scaled: bool,
+    ref_start: u64,
+    twins: &'a [crate::observe::Twin],
+    control: &'a Control,
+}
+
+/// A run's map from θ (f64 values) to its physical parameters.
+type PhysicalOf<'a> = dyn Fn(&[f64]) -> Result<Vec<f64>, fdi_traits::FdiError> + 'a;
+
+/// The observers of one run.
+struct RunObs<'a> {
+    i: u64,
+    kind: RunKind,
+    tracker: DetectionTracker,
+    means: WindowMeans,
+    scores: ScoreTracker,
+    ctl: crate::api::ControlObserver<'a>,
+    keeper: Option<ResidualKeeper>,
+}
+
+impl<'a> PointCtx<'a> {
+    fn start(&self, i: u64, kind: RunKind) -> RunObs<'a> {
+        let (exp, kf, steps, monitor) = (self.exp, self.kf, self.steps, self.monitor);
+        let fault = (kind == RunKind::Fault)
+            .then_some(kf)
+            .filter(|&k| k < steps);
+        let (from, to) = match kind {
+            RunKind::Fault => (kf.max(monitor), kf.saturating_add(exp.horizon)),
+            _ => (monitor, steps),
+        };
+        RunObs {
+            i,
+            kind,
+            tracker: DetectionTracker::new(monitor, fault, exp.horizon, self.twins.to_vec()),
+            means: WindowMeans::new(self.before, self.after, self.n_params, self.n_model),
+            scores: ScoreTracker::new(from, to, self.n),
+            ctl: self.control.observer(),
+            // Null runs: the residual diagnostics of the monitored part (flags per check).
+            keeper: (kind == RunKind::Null).then(|| {
+                ResidualKeeper::new(self.ref_start, monitor, steps, self.whiten.unwrap_or(0))
+            }),
+        }
+    }
+}
+
+impl RunObs<'_> {
+    fn observers(&mut self) -> Vec<&mut dyn Observer> {
+        let mut obs: Vec<&mut dyn Observer> = vec![
+            &mut self.tracker,
+            &mut self.means,
+            &mut self.scores,
+            &mut self.ctl,
+        ];
+        if let Some(k) = self.keeper.as_mut() {
+            obs.push(k);
+        }
+        obs
+    }
+
+    /// The run's row; `physical_of` maps a θ (f64 values) through the run's structure.
+    fn finish(
+        self,
+        ctx: &PointCtx<'_>,
+        physical_of: &PhysicalOf<'_>,
+        overflows: u64,
+    ) -> RunRow {
+        let (dt, whiten, n_model, n_phys) = (ctx.dt, ctx.whiten, ctx.n_model, ctx.n_phys);
+        let diagnostics = self
+            .keeper
+            .map(|k| {
+                let d =
+                    crate::report::diagnostics::residual_diagnostics(&k, whiten, ctx.scaled, dt);
+                let seen = if whiten.is_some() { d.whitened } else { d.raw };
+                seen.as_ref().map(DiagnosticFlags::of).unwrap_or_default()
+            })
+            .unwrap_or_default();
+        let delay = |o: &fdi_tests::metrics::RunOutcome| match o.detection_delay {
+            Some(d) => d as f64 * dt,
+            None => f64::NAN,
+        };
+        let tests = self
+            .tracker
+            .finish()
+            .iter()
+            .zip(&self.scores.max)
+            .map(|(o, &max_score)| TestRow {
+                first_alarm_s: delay(&o.nominal),
+                false_alarms: o.nominal.false_alarms,
+                samples: o.nominal.trials,
+                max_score,
+                first_alarm_s_cal: o.calibrated.as_ref().map(delay).unwrap_or(f64::NAN),
+                false_alarms_cal: o.calibrated.map(|c| c.false_alarms),
+            })
+            .collect();
+        let means = &self.means;
+        let model = |w: usize| {
+            means
+                .model_mean(w)
+                .unwrap_or_else(|| vec![f64::NAN; n_model])
+        };
+        let phys = |w: usize| -> Vec<f64> {
+            means
+                .theta_mean(w)
+                .and_then(|th| physical_of(&th).ok())
+                .unwrap_or_else(|| vec![f64::NAN; n_phys])
+        };
+        RunRow {
+            point: ctx.point,
+            run: self.i,
+            kind: self.kind,
+            tests,
+            model_before: model(0),
+            model_after: model(1),
+            physical_before: phys(0),
+            physical_after: phys(1),
+            diagnostics,
+            overflows,
+        }
+    }
+}
+
+/// Runs `group` (at most [`crate::lanes::WIDTH`] runs) in lock-step; `None` when the model choice
+/// has no lock-step form or the group left lock-step (the caller reruns it scalar, which
+/// reproduces the scalar engine's rows or its error, with the run index).
+fn lane_group(
+    ctx: &PointCtx<'_>,
+    bank: &[crate::engine::BankEntry],
+    group: &[(u64, RunKind)],
+) -> Result<Option<Vec<RunRow>>, AppError> {
+    let exp = ctx.exp;
+    if ctx.control.check().is_err() {
+        return Ok(None);
+    }
+    let Ok(Some(mut det)) = exp.factory.make_group(bank) else {
+        return Ok(None);
+    };
+    let mut srcs = Vec::with_capacity(group.len());
+    for &(i, kind) in group {
+        match SimSource::new(exp, i, kind) {
+            Ok(s) => srcs.push(s),
+            Err(_) => return Ok(None),
+        }
+    }
+    let mut runs: Vec<RunObs<'_>> = group.iter().map(|&(i, kind)| ctx.start(i, kind)).collect();
+    {
+        let mut src_refs: Vec<&mut dyn crate::detector::Source> = srcs
+            .iter_mut()
+            .map(|s| s as &mut dyn crate::detector::Source)
+            .collect();
+        let mut obs: Vec<Vec<&mut dyn Observer>> = runs.iter_mut().map(|r| r.observers()).collect();
+        if det.run(&mut src_refs, ctx.steps, &mut obs).is_err() {
+            return Ok(None);
+        }
+    }
+    let det = &*det;
+    Ok(Some(
+        runs.into_iter()
+            .enumerate()
+            .map(|(l, r)| r.finish(ctx, &|th| det.physical_of(l, th), det.counters(l).overflows))
+            .collect(),
+    ))
 }
 
 fn simulate_point(
@@ -252,88 +483,66 @@ fn simulate_point(
         fdi_tests::Reference::Window { start, .. } => start,
         fdi_tests::Reference::Known { .. } => monitor,
     };
-    let mut rows: Vec<RunRow> = indices
-        .par_iter()
-        .map(|&(i, kind)| -> Result<RunRow, AppError> {
-            let go = || -> Result<RunRow, AppError> {
-                control.check()?;
-                let mut det = exp.factory.make(&bank)?;
-                let mut src = SimSource::new(exp, i, kind)?;
-                let fault = (kind == RunKind::Fault)
-                    .then_some(kf)
-                    .filter(|&k| k < steps);
-                let mut tracker = DetectionTracker::new(monitor, fault, exp.horizon, twins.clone());
-                let mut means = WindowMeans::new(before, after, n_params, n_model);
-                let (from, to) = match kind {
-                    RunKind::Fault => (kf.max(monitor), kf.saturating_add(exp.horizon)),
-                    _ => (monitor, steps),
-                };
-                let mut scores = ScoreTracker::new(from, to, n);
-                let mut ctl = control.observer();
-                // Null runs: the residual diagnostics of the monitored part (flags per check).
-                let mut keeper = (kind == RunKind::Null)
-                    .then(|| ResidualKeeper::new(ref_start, monitor, steps, whiten.unwrap_or(0)));
-                let mut obs: Vec<&mut dyn Observer> =
-                    vec![&mut tracker, &mut means, &mut scores, &mut ctl];
-                if let Some(k) = keeper.as_mut() {
-                    obs.push(k);
-                }
-                det.run(&mut src, steps, &mut obs)?;
-                drop(obs);
-                let diagnostics = keeper
-                    .map(|k| {
-                        let d = crate::report::diagnostics::residual_diagnostics(
-                            &k, whiten, scaled, dt,
-                        );
-                        let seen = if whiten.is_some() { d.whitened } else { d.raw };
-                        seen.as_ref().map(DiagnosticFlags::of).unwrap_or_default()
-                    })
-                    .unwrap_or_default();
-                let delay = |o: &fdi_tests::metrics::RunOutcome| match o.detection_delay {
-                    Some(d) => d as f64 * dt,
-                    None => f64::NAN,
-                };
-                let tests = tracker
-                    .finish()
-                    .iter()
-                    .zip(&scores.max)
-                    .map(|(o, &max_score)| TestRow {
-                        first_alarm_s: delay(&o.nominal),
-                        false_alarms: o.nominal.false_alarms,
-                        samples: o.nominal.trials,
-                        max_score,
-                        first_alarm_s_cal: o.calibrated.as_ref().map(delay).unwrap_or(f64::NAN),
-                        false_alarms_cal: o.calibrated.map(|c| c.false_alarms),
-                    })
-                    .collect();
-                let model = |w: usize| {
-                    means
-                        .model_mean(w)
-                        .unwrap_or_else(|| vec![f64::NAN; n_model])
-                };
-                let phys = |w: usize| -> Vec<f64> {
-                    means
-                        .theta_mean(w)
-                        .and_then(|th| det.physical_of(&th).ok())
-                        .unwrap_or_else(|| vec![f64::NAN; n_phys])
-                };
-                bar.inc(1);
-                Ok(RunRow {
-                    point,
-                    run: i,
-                    kind,
-                    tests,
-                    model_before: model(0),
-                    model_after: model(1),
-                    physical_before: phys(0),
-                    physical_after: phys(1),
-                    diagnostics,
-                    overflows: det.counters().overflows,
+    let lane_stats = LaneStats::default();
+    let ctx = PointCtx {
+        exp,
+        point,
+        n,
+        dt,
+        steps,
+        kf,
+        monitor,
+        before,
+        after,
+        n_params,
+        n_model,
+        n_phys,
+        whiten,
+        scaled,
+        ref_start,
+        twins: &twins,
+        control,
+    };
+    let scalar_run = |&(i, kind): &(u64, RunKind)| -> Result<RunRow, AppError> {
+        let go = || -> Result<RunRow, AppError> {
+            control.check()?;
+            let mut det = exp.factory.make(&bank)?;
+            let mut src = SimSource::new(exp, i, kind)?;
+            let mut run = ctx.start(i, kind);
+            det.run(&mut src, steps, &mut run.observers())?;
+            let row = run.finish(&ctx, &|th| det.physical_of(th), det.counters().overflows);
+            bar.inc(1);
+            Ok(row)
+        };
+        go().map_err(|e| exp.blame_numerics(e).in_run(i, kind, exp.seed))
+    };
+    let mut rows: Vec<RunRow> = match opts.engine {
+        Engine::Scalar => indices
+            .par_iter()
+            .map(scalar_run)
+            .collect::<Result<_, _>>()?,
+        Engine::Lanes => {
+            let groups: Vec<Vec<RunRow>> = indices
+                .par_chunks(crate::lanes::WIDTH)
+                .map(|group| -> Result<Vec<RunRow>, AppError> {
+                    if let Some(rows) = lane_group(&ctx, &bank, group)? {
+                        lane_stats
+                            .grouped
+                            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        for _ in &rows {
+                            bar.inc(1);
+                        }
+                        return Ok(rows);
+                    }
+                    lane_stats
+                        .scalar
+                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    group.iter().map(scalar_run).collect()
                 })
-            };
-            go().map_err(|e| exp.blame_numerics(e).in_run(i, kind, exp.seed))
-        })
-        .collect::<Result<_, _>>()?;
+                .collect::<Result<_, _>>()?;
+            groups.into_iter().flatten().collect()
+        }
+    };
     rows.sort_by_key(|r| r.key());
     let thresholds = names
         .iter()
@@ -359,6 +568,10 @@ fn simulate_point(
         },
         rows,
         thresholds,
+        lane_groups: [
+            lane_stats.grouped.into_inner(),
+            lane_stats.scalar.into_inner(),
+        ],
     })
 }
 
@@ -391,6 +604,7 @@ pub fn simulate_with(
         let mut rows = Vec::new();
         let mut thresholds = Vec::new();
         let mut point_values = Vec::new();
+        let mut lane_groups = [0, 0];
         for (p, (values, pexp)) in pts.iter().enumerate() {
             control.check()?;
             let r = simulate_point(pexp, p, opts, &bar, control)?;
@@ -405,6 +619,8 @@ pub fn simulate_with(
             }
             rows.extend(r.rows);
             thresholds.push(r.thresholds);
+            lane_groups[0] += r.lane_groups[0];
+            lane_groups[1] += r.lane_groups[1];
             point_values.push(values.clone());
         }
         bar.finish_and_clear();
@@ -421,8 +637,10 @@ pub fn simulate_with(
                 seed: exp.seed,
                 point_values,
                 thresholds,
+                engine: Some(EngineInfo::of(opts.engine)),
             },
             shard: opts.shard,
+            lane_groups,
         })
     };
     match opts.threads {
@@ -588,6 +806,7 @@ pub fn read(dir: &Path) -> Result<Study, AppError> {
         rows,
         meta: shard.meta,
         shard: (shard.shard[0], shard.shard[1]),
+        lane_groups: [0, 0],
     })
 }
 
@@ -775,6 +994,7 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
         rows,
         meta: shard.meta,
         shard: (0, 1),
+        lane_groups: [0, 0],
     })
 }
 
@@ -889,6 +1109,13 @@ pub fn merge_rows(
     versions.dedup();
     let mut merged = reference.clone();
     merged.meta.fdi_version = versions.join(", ");
+    // The engine: the shards' one engine; none recorded when they ran different ones.
+    if shards
+        .iter()
+        .any(|(_, s)| s.meta.engine != reference.meta.engine)
+    {
+        merged.meta.engine = None;
+    }
     merged.shard = [0, 1];
     // Stream the rows: a k-way merge by (point, run, kind).
     let files: Vec<PathBuf> = shards.iter().map(|(d, _)| d.join("runs.csv")).collect();

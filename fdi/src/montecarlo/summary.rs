@@ -281,6 +281,11 @@ pub struct StudySummary {
     pub runs: u64,
     /// Master seed.
     pub seed: u64,
+    /// The engine that ran the runs and its lane width (issue 13; absent for a study merged from
+    /// shards that ran different engines, or from shards written before it). Everything else in
+    /// this file and `runs.csv` is the same for both engines.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<super::EngineInfo>,
     /// What the numbers mean.
     pub conventions: Conventions,
     /// Swept keys (empty without a sweep).
@@ -559,6 +564,7 @@ pub fn summary_of(
         scenario: m.scenario.clone(),
         runs: m.runs,
         seed: m.seed,
+        engine: m.engine,
         conventions: Conventions::default(),
         sweep_keys: layout.keys.clone(),
         calibration,

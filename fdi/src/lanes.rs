@@ -1,0 +1,205 @@
+//! The lock-step lanes engine (issue 13): [`WIDTH`] runs of one study point through one
+//! detector chain, one run per lane, with results identical to the scalar engine's.
+//!
+//! What runs in lock-step is the structure and the estimator — the per-sample chain written once
+//! over [`fdi_traits::Arith`] ([`SecondOrder::regress_lanes`], [`RlsLanes`]), so lane `i` is bit
+//! for bit the scalar run `i`. Everything else stays the scalar code, per lane: the signal source
+//! (plant, excitation, noise, faults), the bank of residual tests and the observers that reduce a
+//! run to its row (each lane has its own scalar [`Detector`], whose post-processing `Post` the
+//! scalar step also calls). So a plant or residual test needs no lane kernel, and a structure or
+//! estimator without one simply is not grouped ([`group`] returns `None`: the study runs through
+//! the scalar engine).
+//!
+//! Supported in lock-step: f64 detectors with the `paper2`/second-order structure
+//! ([`SecondOrder`], delta or shift form, with or without the offset regressor) and the `rls`
+//! estimator in its symmetric update with exponential forgetting (or none), no Cholesky interval
+//! ([`RlsLanes::from_rls`]), and an estimator that does not read the excitation.
+//!
+//! A branch that the lanes cannot take together ends the lock-step computation: any guard of the
+//! estimator ([`fdi_estimators::LaneFallback`]), any error of a source or an observer. The study
+//! then runs the whole group again through the scalar engine, which reproduces exactly what the
+//! scalar engine does — the same rows, or the same error naming the same run index.
+
+use std::any::Any;
+use std::sync::Arc;
+
+use nalgebra::{Const, SMatrix, SVector};
+
+use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderState, WithOffset};
+use fdi_estimators::{AnyModifier, Rls, RlsForm, RlsLanes};
+use fdi_traits::{
+    Delta, Form, GuardCounters, Innovation, Lanes, ModelStructure, PhysicalMap, Real, Shift,
+};
+
+use crate::detector::{Detector, Observer, Source};
+
+/// Runs per group (lanes). Four f64 lanes: one AVX2 register, two SSE2/NEON registers.
+pub const WIDTH: usize = 4;
+
+type Lane = Lanes<f64, WIDTH>;
+
+/// Why a group left lock-step (the caller reruns it through the scalar engine).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GroupFallback {
+    /// Sample index.
+    pub k: u64,
+    /// What ended it.
+    pub reason: String,
+}
+
+/// Up to [`WIDTH`] runs in lock-step, built fresh for one group (like a scalar detector for one
+/// run).
+pub trait GroupDetector {
+    /// Runs `steps` samples of `srcs[l]` through lane `l` (`srcs.len() ≤ WIDTH`), calling lane
+    /// `l`'s observers `obs[l]` after each sample.
+    fn run(
+        &mut self,
+        srcs: &mut [&mut dyn Source],
+        steps: u64,
+        obs: &mut [Vec<&mut dyn Observer>],
+    ) -> Result<(), GroupFallback>;
+    /// Physical parameters of θ (f64 values) through lane `l`'s structure.
+    fn physical_of(&self, l: usize, theta: &[f64]) -> Result<Vec<f64>, fdi_traits::FdiError>;
+    /// Lane `l`'s estimator counters.
+    fn counters(&self, l: usize) -> GuardCounters;
+}
+
+type Model<F, O> = Mapped<SecondOrder<f64, F, O>, Arc<dyn PhysicalMap>>;
+type Est<FE, const N: usize> = Rls<f64, Const<N>, FE, AnyModifier<f64, Const<N>>>;
+
+struct LaneGroup<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> {
+    dets: Vec<Detector<Model<F, O>, Est<FE, N>>>,
+    rls: RlsLanes<f64, N, WIDTH>,
+}
+
+/// The lock-step group of `dets` (one fresh detector per lane, [`WIDTH`] of them, all of one
+/// model choice), or `None` if their type has no lock-step form (module docs).
+pub fn group(dets: Vec<Box<dyn Any>>) -> Option<Box<dyn GroupDetector>> {
+    if dets.len() != WIDTH {
+        return None;
+    }
+    macro_rules! try_type {
+        ($f:ty, $o:ty, $fe:ty, $n:literal) => {
+            if dets[0].is::<Detector<Model<$f, $o>, Est<$fe, $n>>>() {
+                return LaneGroup::<$f, $o, $fe, $n>::boxed(dets);
+            }
+        };
+    }
+    try_type!(Delta, NoOffset, Delta, 3);
+    try_type!(Delta, WithOffset, Delta, 4);
+    try_type!(Shift, NoOffset, Shift, 3);
+    try_type!(Shift, WithOffset, Shift, 4);
+    None
+}
+
+impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<F, O, FE, N> {
+    fn boxed(dets: Vec<Box<dyn Any>>) -> Option<Box<dyn GroupDetector>> {
+        let dets: Vec<Detector<Model<F, O>, Est<FE, N>>> = dets
+            .into_iter()
+            .map(|d| d.downcast().ok().map(|b| *b))
+            .collect::<Option<_>>()?;
+        if dets[0].uses_excitation() {
+            return None;
+        }
+        let rls = RlsLanes::from_rls(dets[0].estimator())?;
+        Some(Box::new(LaneGroup { rls, dets }))
+    }
+}
+
+impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetector
+    for LaneGroup<F, O, FE, N>
+{
+    fn run(
+        &mut self,
+        srcs: &mut [&mut dyn Source],
+        steps: u64,
+        obs: &mut [Vec<&mut dyn Observer>],
+    ) -> Result<(), GroupFallback> {
+        let used = srcs.len();
+        assert!(
+            used <= WIDTH && obs.len() == used,
+            "a group has at most WIDTH runs"
+        );
+        let fallback = |k: u64, reason: String| Err(GroupFallback { k, reason });
+        let model = self.dets[0].model().inner().clone();
+        let scale = self.dets[0].model().sample_scale();
+        let mut st = SecondOrderState::<Lane>::zero();
+        let mut samples = [crate::detector::Sample {
+            w: 0.0,
+            u: 0.0,
+            y: 0.0,
+        }; WIDTH];
+        let used_mask: u64 = (1 << used) - 1;
+        for k in 0..steps {
+            let mut u = Lane::splat(0.0);
+            let mut y = Lane::splat(0.0);
+            let mut missing = 0u64;
+            for (l, src) in srcs.iter_mut().enumerate() {
+                let s = match src.next(k) {
+                    Ok(s) => s,
+                    Err(e) => return fallback(k, format!("source of lane {l}: {e}")),
+                };
+                // the ADC of Detector::step_excited, lane by lane
+                u.0[l] = f64::lit(s.u / scale[0]);
+                y.0[l] = f64::lit(s.y / scale[1]);
+                if !(s.u.is_finite() && s.y.is_finite()) {
+                    missing |= 1 << l;
+                }
+                samples[l] = s;
+            }
+            let (phi, ok) = model.regress_lanes(&mut st, u, y);
+            let active = ok & used_mask & !missing;
+            let phi_n: [Lane; N] = core::array::from_fn(|i| phi[i]);
+            let (e, den) = match self.rls.update(k, &phi_n, y, active) {
+                Ok(r) => r,
+                Err(f) => {
+                    return fallback(
+                        k,
+                        format!("estimator guard `{}` in lanes {:#b}", f.guard, f.lanes),
+                    );
+                }
+            };
+            let theta = self.rls.theta();
+            let p = self.rls.p();
+            for (l, (det, lane_obs)) in self.dets.iter_mut().zip(obs.iter_mut()).enumerate() {
+                if l >= used {
+                    break;
+                }
+                let is_missing = missing >> l & 1 != 0;
+                let (m, _, post, count) = det.lane_parts();
+                if is_missing {
+                    *count += 1;
+                }
+                let innov = if is_missing {
+                    Innovation::missing(k)
+                } else {
+                    Innovation {
+                        k,
+                        error: e.0[l],
+                        scale: den.0[l],
+                    }
+                };
+                let phi_l: [f64; N] = core::array::from_fn(|i| phi[i].0[l]);
+                let th = SVector::<f64, N>::from_fn(|i, _| theta[i].0[l]);
+                let cov = post
+                    .needs_cov()
+                    .then(|| SMatrix::<f64, N, N>::from_fn(|i, j| p[j][i].0[l]));
+                let view = post.finish(m, k, is_missing, &phi_l, innov, &th, cov.as_ref());
+                for o in lane_obs.iter_mut() {
+                    if let Err(e) = o.on_step(&samples[l], &view) {
+                        return fallback(k, format!("observer of lane {l}: {e}"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn physical_of(&self, l: usize, theta: &[f64]) -> Result<Vec<f64>, fdi_traits::FdiError> {
+        self.dets[l].physical_of(theta)
+    }
+
+    fn counters(&self, l: usize) -> GuardCounters {
+        self.rls.counters(l)
+    }
+}
