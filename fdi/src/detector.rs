@@ -62,7 +62,7 @@ impl<T: Real> Post<T> {
     /// The tests' update with sample k's innovation and θ̂ (and P if a test needs it), then the
     /// f64 views of the step.
     #[allow(clippy::too_many_arguments)]
-    #[inline]
+    #[inline(always)]
     pub(crate) fn finish<M: ModelStructure<T = T>>(
         &mut self,
         model: &M,

@@ -345,7 +345,7 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
         SecondOrderState::zero()
     }
 
-    #[inline]
+    #[inline(always)]
     fn regress(&self, st: &mut SecondOrderState<T>, k: u64, u: T, y: T) -> Regression<T, O::Np3>
     where
         DefaultAllocator: ParamAlloc<O::Np3>,

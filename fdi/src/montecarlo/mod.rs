@@ -346,12 +346,7 @@ impl RunObs<'_> {
     }
 
     /// The run's row; `physical_of` maps a θ (f64 values) through the run's structure.
-    fn finish(
-        self,
-        ctx: &PointCtx<'_>,
-        physical_of: &PhysicalOf<'_>,
-        overflows: u64,
-    ) -> RunRow {
+    fn finish(self, ctx: &PointCtx<'_>, physical_of: &PhysicalOf<'_>, overflows: u64) -> RunRow {
         let (dt, whiten, n_model, n_phys) = (ctx.dt, ctx.whiten, ctx.n_model, ctx.n_phys);
         let diagnostics = self
             .keeper
