@@ -6,13 +6,17 @@ use fdi_traits::{Delta, DirectForm, Form, Lanes, ModelStructure, Real, Shift};
 
 fn signal(lane: usize, k: usize) -> (f64, f64) {
     let t = k as f64 * 1e-4;
-    let u =
-        ((lane as f64 + 1.0) * 37.0 * t).sin() + if (k / 20 + lane) % 3 == 0 { 1.0 } else { -1.0 };
+    let u = ((lane as f64 + 1.0) * 37.0 * t).sin()
+        + if (k / 20 + lane).is_multiple_of(3) {
+            1.0
+        } else {
+            -1.0
+        };
     let y = 1e-5 * ((lane as f64 + 2.0) * 11.0 * t).cos();
     // lane-dependent dropouts: NaN in u or y
-    if (k + 7 * lane) % 97 == 0 {
+    if (k + 7 * lane).is_multiple_of(97) {
         (f64::NAN, y)
-    } else if (k + 3 * lane) % 131 == 0 {
+    } else if (k + 3 * lane).is_multiple_of(131) {
         (u, f64::INFINITY)
     } else {
         (u, y)
