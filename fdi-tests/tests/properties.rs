@@ -90,7 +90,11 @@ proptest! {
             prop_assert!((c.unwrap() - beta).abs() < tol, "chi2 {} vs {}", c.unwrap(), beta);
             prop_assert!((f.unwrap() - var).abs() < tol, "fisher {} vs {}", f.unwrap(), var);
             let tt = mean * nf.sqrt() / var.sqrt();
-            prop_assert!((t.unwrap() - tt).abs() < 1e-7 * (1.0 + tt.abs()), "student {} vs {}", t.unwrap(), tt);
+            // t = mean·√n/s is ill-conditioned when the window is nearly constant: a running
+            // variance carries an absolute error of a few eps·β, i.e. a relative error of
+            // eps·β/var in s² (proptest found [−2.643925, −2.643850] at n = 2: β/var ≈ 6e9).
+            let tol_t = 1e-7 * (1.0 + tt.abs()) + 16.0 * nf * f64::EPSILON * (beta / var) * tt.abs();
+            prop_assert!((t.unwrap() - tt).abs() < tol_t, "student {} vs {}", t.unwrap(), tt);
         }
     }
 }

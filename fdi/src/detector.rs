@@ -255,7 +255,7 @@ where
         // NaN target (fdi-delta's NaN policy); the estimator is then skipped. The ADC: scaled
         // coordinates divide by the typical magnitudes first (in f64), then `lit` rounds to nearest
         // — for fixed point a checked cast that saturates and counts an overflow out of range.
-        let (uu, yy) = (M::T::lit(u / self.scale[0]), M::T::lit(y / self.scale[1]));
+        let (uu, yy) = adc::<M::T>(self.scale, u, y);
         let reg = self.model.regress(&mut self.state, k, uu, yy);
         let innov = if missing {
             Innovation::missing(k)
@@ -347,6 +347,14 @@ where
         }
     }
     Ok(())
+}
+
+/// The ADC boundary of a detector, the one for both engines: u(k) and y(k) divided by the
+/// structure's sample scale `[u_s, y_s]` in f64, then rounded to `T` (for fixed point a checked cast
+/// that saturates and counts an overflow).
+#[inline(always)]
+pub(crate) fn adc<T: Real>(scale: [f64; 2], u: f64, y: f64) -> (T, T) {
+    (T::lit(u / scale[0]), T::lit(y / scale[1]))
 }
 
 /// Recorded input/output data as a source.

@@ -28,7 +28,7 @@ use nalgebra::{Const, SMatrix, SVector};
 use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderState, WithOffset};
 use fdi_estimators::{AnyModifier, Rls, RlsForm, RlsLanes};
 use fdi_traits::{
-    Delta, Form, GuardCounters, Innovation, Lanes, ModelStructure, PhysicalMap, Real, Shift,
+    Delta, Form, GuardCounters, Innovation, Lanes, ModelStructure, PhysicalMap, Shift,
 };
 
 use crate::detector::{Detector, Observer, Source};
@@ -139,9 +139,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
                     Ok(s) => s,
                     Err(e) => return fallback(k, format!("source of lane {l}: {e}")),
                 };
-                // the ADC of Detector::step_excited, lane by lane
-                u.0[l] = f64::lit(s.u / scale[0]);
-                y.0[l] = f64::lit(s.y / scale[1]);
+                (u.0[l], y.0[l]) = crate::detector::adc::<f64>(scale, s.u, s.y);
                 if !(s.u.is_finite() && s.y.is_finite()) {
                     missing |= 1 << l;
                 }
