@@ -172,7 +172,7 @@ pub use page_hinkley::{PageHinkley, PageHinkleyConfig};
 pub use param_change::{ParamReference, ParameterChange, ParameterChangeConfig};
 pub use persist::{PersistenceConfig, Persistent};
 #[cfg(feature = "std")]
-pub use whiten::{ScaleConfig, Scaled, WhitenConfig, Whitened};
+pub use whiten::{EwmaScale, ScaleConfig, Scaled, WhitenConfig, Whitened};
 pub use window::{
     ChiSquare, ChiSquareConfig, Fisher, FisherConfig, FisherForm, Student, StudentConfig,
 };

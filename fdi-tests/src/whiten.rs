@@ -469,16 +469,73 @@ impl ScaleConfig {
     }
 }
 
+/// The adaptive scale as a plain recursion (module docs): started from the reference values, each
+/// [`EwmaScale::next`] returns r(k) = (e(k) − μ̂)/σ̂(k) and then updates σ̂². The one
+/// implementation, used by [`Scaled`] and by whoever must reproduce the residual a scaled test
+/// sees (the application's residual diagnostics).
+///
+/// ```
+/// use fdi_tests::whiten::EwmaScale;
+/// // reference (1, 3): μ̂ = 2, s² = 2; half-life 1 sample: β = 1/2
+/// let mut s = EwmaScale::from_reference(&[1.0, 3.0], 0.5);
+/// assert_eq!(s.next(4.0), 2.0 / 2f64.sqrt());   // (4 − 2)/√2, then σ̂² = (2 + 4)/2 = 3
+/// assert_eq!(s.mean_sigma(), (2.0, 3f64.sqrt()));
+/// assert!(s.next(f64::NAN).is_nan());           // a missing sample: no update
+/// assert_eq!(s.mean_sigma(), (2.0, 3f64.sqrt()));
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EwmaScale {
+    mean: f64,
+    var: f64,
+    beta: f64,
+}
+
+impl EwmaScale {
+    /// Starts at the reference's mean μ̂ and sample variance s² (divisor n − 1) of the finite
+    /// `values`; a constant, too short or non-finite reference starts at σ̂ = 1 (e − μ̂ passes
+    /// unscaled, and the inner test sees the degenerate reference itself). `beta` = β of
+    /// [`ScaleConfig::beta`].
+    pub fn from_reference(values: &[f64], beta: f64) -> Self {
+        let n = values.len() as f64;
+        let m = values.iter().sum::<f64>() / n;
+        let v = values.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+        let (mean, var) = if v > 0.0 && v.is_finite() {
+            (m, v)
+        } else {
+            (if m.is_finite() { m } else { 0.0 }, 1.0)
+        };
+        EwmaScale { mean, var, beta }
+    }
+
+    /// r(k) = (e − μ̂)/σ̂(k), then σ̂²(k+1) = (1 − β) σ̂²(k) + β (e − μ̂)²; a non-finite `e` gives NaN
+    /// and leaves σ̂ unchanged.
+    #[inline]
+    pub fn next(&mut self, e: f64) -> f64 {
+        if !e.is_finite() {
+            return f64::NAN;
+        }
+        let d = e - self.mean;
+        let r = d / self.var.sqrt();
+        self.var = (1.0 - self.beta) * self.var + self.beta * d * d;
+        r
+    }
+
+    /// (μ̂, σ̂(k)).
+    pub fn mean_sigma(&self) -> (f64, f64) {
+        (self.mean, self.var.sqrt())
+    }
+}
+
 /// Wraps a (mean) residual test: it sees r(k) = (e(k) − μ̂)/σ̂(k) with σ̂² an EWMA of the squared
-/// centred residual (module docs). The name is the inner test's.
+/// centred residual (module docs, [`EwmaScale`]). The name is the inner test's.
 #[derive(Clone, Debug)]
 pub struct Scaled<T, R> {
     inner: R,
     cfg: ScaleConfig,
     beta: f64,
     col: Collector<T>,
-    /// (μ̂, σ̂²) once the reference is complete.
-    state: Option<(f64, f64)>,
+    /// The scale once the reference is complete.
+    state: Option<EwmaScale>,
 }
 
 impl<T: Real, R: ResidualTest<T>> Scaled<T, R> {
@@ -503,9 +560,14 @@ impl<T: Real, R: ResidualTest<T>> Scaled<T, R> {
         })
     }
 
+    /// The wrapped test.
+    pub fn inner(&self) -> &R {
+        &self.inner
+    }
+
     /// The current (μ̂, σ̂(k)) once the reference is complete.
     pub fn scale(&self) -> Option<(f64, f64)> {
-        self.state.map(|(m, v)| (m, v.sqrt()))
+        self.state.map(|s| s.mean_sigma())
     }
 
     /// The configuration.
@@ -514,17 +576,10 @@ impl<T: Real, R: ResidualTest<T>> Scaled<T, R> {
     }
 
     fn finish_reference(&mut self) -> Decision {
-        let values = self.col.reference_values();
-        let n = values.len() as f64;
-        let m = values.iter().sum::<f64>() / n;
-        let v = values.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
-        // A constant reference: pass e − μ̂ unscaled; the inner test sees the degenerate reference.
-        let (m, v) = if v > 0.0 && v.is_finite() {
-            (m, v)
-        } else {
-            (if m.is_finite() { m } else { 0.0 }, 1.0)
-        };
-        let s = v.sqrt();
+        let scale = EwmaScale::from_reference(&self.col.reference_values(), self.beta);
+        // The reference samples are replayed scaled by the reference's own (μ̂, s): σ̂ starts
+        // moving only with the first monitored sample.
+        let (m, s) = scale.mean_sigma();
         let mut last = Decision::Warmup;
         for inn in &self.col.buf {
             let r = (inn.error.to_f64() - m) / s;
@@ -534,7 +589,7 @@ impl<T: Real, R: ResidualTest<T>> Scaled<T, R> {
             });
             last = self.inner.update(&o);
         }
-        self.state = Some((m, v));
+        self.state = Some(scale);
         last
     }
 }
@@ -545,19 +600,13 @@ impl<T: Real, R: ResidualTest<T>> ResidualTest<T> for Scaled<T, R> {
     }
 
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        let Some((m, v)) = self.state else {
+        let Some(scale) = self.state.as_mut() else {
             if self.col.push(obs.innovation) {
                 return self.finish_reference();
             }
             return decision_of_missing(obs);
         };
-        let e = obs.innovation.error.to_f64();
-        if !e.is_finite() {
-            return feed(&mut self.inner, obs, f64::NAN);
-        }
-        let d = e - m;
-        let r = d / v.sqrt();
-        self.state = Some((m, (1.0 - self.beta) * v + self.beta * d * d));
+        let r = scale.next(obs.innovation.error.to_f64());
         feed(&mut self.inner, obs, r)
     }
 

@@ -94,8 +94,12 @@ pub struct Experiment {
     pub factory: Arc<dyn DetectorFactory>,
     /// Units of the model parameters.
     pub model_units: Vec<String>,
-    /// The enabled residual tests, in `[tests] enabled` order.
+    /// The enabled residual tests, in `[tests] enabled` order (wrapped in the conditioning).
     pub tests: Vec<Arc<dyn TestSetup>>,
+    /// `[tests.whiten]` / `[tests.scale]` as resolved.
+    pub conditioning: crate::plugins::tests::Conditioning,
+    /// Per test of `tests`: whether it sees the scaled residual.
+    pub scaled: Vec<bool>,
     /// The reference window.
     pub reference: Reference,
     /// First monitored sample (= end of the reference window).
@@ -436,7 +440,7 @@ impl Experiment {
             crate::plugins::tests::Conditioning::resolve(t, &ctx, &tests).map_err(value)?;
         let tests: Vec<Arc<dyn TestSetup>> = tests
             .into_iter()
-            .zip(scaled)
+            .zip(scaled.iter().copied())
             .map(|(s, sc)| conditioning.apply(s, sc))
             .collect();
         for k in t.tables.keys() {
@@ -525,6 +529,8 @@ impl Experiment {
             factory,
             model_units,
             tests,
+            conditioning,
+            scaled,
             reference,
             monitor_start,
             horizon,

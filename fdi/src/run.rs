@@ -302,8 +302,7 @@ pub fn run_observed<S: Observer>(
     );
     summary.residual_diagnostics = Some(crate::report::diagnostics::residual_diagnostics(
         &keeper,
-        whiten,
-        exp.file.tests.scale.is_some(),
+        &crate::report::diagnostics::Seen::of(exp),
         dt,
     ));
     if let (Some(h), Some((p, c))) = (held_out, segment.as_ref()) {

@@ -286,7 +286,7 @@ struct PointCtx<'a> {
     n_model: usize,
     n_phys: usize,
     whiten: Option<usize>,
-    scaled: bool,
+    seen: crate::report::diagnostics::Seen,
     ref_start: u64,
     twins: &'a [crate::observe::Twin],
     control: &'a Control,
@@ -352,7 +352,7 @@ impl RunObs<'_> {
             .keeper
             .map(|k| {
                 let d =
-                    crate::report::diagnostics::residual_diagnostics(&k, whiten, ctx.scaled, dt);
+                    crate::report::diagnostics::residual_diagnostics(&k, &ctx.seen, dt);
                 let seen = if whiten.is_some() { d.whitened } else { d.raw };
                 seen.as_ref().map(DiagnosticFlags::of).unwrap_or_default()
             })
@@ -473,7 +473,7 @@ fn simulate_point(
     let n_phys = info.physical_names.len();
     let n_params = exp.n_params();
     let whiten = exp.file.tests.whiten.as_ref().map(|w| w.max_order);
-    let scaled = exp.file.tests.scale.is_some();
+    let seen = crate::report::diagnostics::Seen::of(exp);
     let ref_start = match exp.reference {
         fdi_tests::Reference::Window { start, .. } => start,
         fdi_tests::Reference::Known { .. } => monitor,
@@ -493,7 +493,7 @@ fn simulate_point(
         n_model,
         n_phys,
         whiten,
-        scaled,
+        seen,
         ref_start,
         twins: &twins,
         control,

@@ -12,17 +12,23 @@
 //!   samples, same function: the same coefficients when no reference sample is missing), and the
 //!   monitored part is whitened with the reference's last samples as its first lags. Ljung–Box then
 //!   has h − p degrees of freedom.
-//! * **Warnings**: on the residual the tests see (the whitened one when whitening is on); with
-//!   `[tests.scale]` on, a non-constant variance is what the scale absorbs and is not warned about.
+//! * **After the adaptive scale** (`[tests.scale]`, for the tests it applies to): r(k) =
+//!   (e − μ̂)/σ̂(k) of the (whitened) residual, by the tests' own [`EwmaScale`] started on the
+//!   reference window's values — the series the scaled tests see, sample for sample, when no
+//!   reference sample is missing. It answers whether the scale absorbed the variance drift
+//!   (CUSUM of squares) and whether r is white and Gaussian (`scaled` in `summary.json`).
+//! * **Warnings**: on each residual the tests see — the unscaled (or whitened) one for the tests
+//!   the scale does not apply to, the scaled one for the others — naming those tests.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use fdi_tests::diagnostics::{Assumption, DiagnosticsConfig, ResidualDiagnostics, diagnose};
-use fdi_tests::whiten::{ArFit, fit_ar};
+use fdi_tests::whiten::{ArFit, EwmaScale, ScaleConfig, fit_ar};
 
 use crate::error::AppError;
+use crate::experiment::Experiment;
 use crate::observe::ResidualKeeper;
 use crate::plot::{self, Legend, Marker, Panel, Series};
 
@@ -52,6 +58,19 @@ pub struct DiagnosticsReport {
     /// Why `whitened` is absent (or the whitening fell back to order 0), when whitening is on.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub whitened_error: Option<String>,
+    /// `[tests.scale]`'s half-life in samples, when the scaled residual was diagnosed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_half_life_samples: Option<f64>,
+    /// Diagnostics of the scaled residual r(k) = (e − μ̂)/σ̂(k) that the `scaled_tests` see (after
+    /// the whitening when it is on), reproduced with the tests' own [`EwmaScale`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scaled: Option<ResidualDiagnostics>,
+    /// Why `scaled` is absent when the scale is on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scaled_error: Option<String>,
+    /// The tests that see the scaled residual (empty without `[tests.scale]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scaled_tests: Vec<String>,
     /// The warnings printed on stderr.
     pub warnings: Vec<String>,
 }
@@ -60,14 +79,52 @@ fn finite(x: &[f64]) -> Vec<f64> {
     x.iter().copied().filter(|v| v.is_finite()).collect()
 }
 
-/// The diagnostics of the residual `keeper` kept; `whiten` is `[tests.whiten] max_order` when on,
-/// `scaled` whether `[tests.scale]` is on.
-pub fn residual_diagnostics(
-    keeper: &ResidualKeeper,
-    whiten: Option<usize>,
-    scaled: bool,
-    dt: f64,
-) -> DiagnosticsReport {
+/// What the bank's tests see, for [`residual_diagnostics`]: `[tests.whiten]`, `[tests.scale]` and
+/// which tests the scale applies to.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Seen {
+    /// `[tests.whiten] max_order` when whitening is on.
+    pub whiten: Option<usize>,
+    /// The EWMA scale of `[tests.scale]` when on.
+    pub scale: Option<ScaleConfig>,
+    /// The tests that see the scaled residual (bank order).
+    pub scaled: Vec<String>,
+    /// The tests that see the unscaled one.
+    pub unscaled: Vec<String>,
+}
+
+impl Seen {
+    /// What the tests of `exp` see.
+    pub fn of(exp: &Experiment) -> Seen {
+        let (mut scaled, mut unscaled) = (Vec::new(), Vec::new());
+        for (t, &sc) in exp.tests.iter().zip(&exp.scaled) {
+            if sc && exp.conditioning.scale.is_some() {
+                scaled.push(t.name().to_string());
+            } else {
+                unscaled.push(t.name().to_string());
+            }
+        }
+        Seen {
+            whiten: exp.conditioning.whiten.map(|w| w.max_order),
+            scale: exp.conditioning.scale,
+            scaled,
+            unscaled,
+        }
+    }
+
+    /// Unconditioned tests (`whiten` as given, no scale), for callers without an experiment.
+    pub fn plain(whiten: Option<usize>) -> Seen {
+        Seen {
+            whiten,
+            ..Default::default()
+        }
+    }
+}
+
+/// The diagnostics of the residual `keeper` kept, as the tests `seen` describes see it: raw, after
+/// the whitening, and after the adaptive scale (each when on).
+pub fn residual_diagnostics(keeper: &ResidualKeeper, seen: &Seen, dt: f64) -> DiagnosticsReport {
+    let whiten = seen.whiten;
     let raw_values = finite(&keeper.monitored);
     let missing = (keeper.monitored.len() - raw_values.len()) as u64;
     let (from_s, to_s) = (
@@ -78,9 +135,14 @@ pub fn residual_diagnostics(
         Ok(d) => (Some(d), None),
         Err(e) => (None, Some(e.to_string())),
     };
+    let skip = (keeper.reference_start - keeper.from) as usize;
+    let mut series = keeper.reference.clone();
+    series.extend_from_slice(&keeper.monitored);
     let (mut whitening, mut whitened, mut whitened_error) = (None, None, None);
+    // The residual the scale sees (whitened first when on), over [from, end), NaN kept.
+    let mut base = series.clone();
+    let mut fitted = 0;
     if let Some(max_order) = whiten {
-        let skip = (keeper.reference_start - keeper.from) as usize;
         let ref_values = finite(keeper.reference.get(skip..).unwrap_or(&[]));
         let fit = match fit_ar(&ref_values, max_order) {
             Ok(f) => Some(f),
@@ -95,12 +157,11 @@ pub fn residual_diagnostics(
             let m = ref_values.iter().sum::<f64>() / ref_values.len().max(1) as f64;
             ArFit::identity(if m.is_finite() { m } else { 0.0 })
         });
-        let mut series = keeper.reference.clone();
-        series.extend_from_slice(&keeper.monitored);
-        let w = applied.whiten(&series);
-        let w = finite(&w[keeper.reference.len()..]);
+        base = applied.whiten(&series);
+        let w = finite(&base[keeper.reference.len()..]);
+        fitted = applied.order;
         let cfg = DiagnosticsConfig {
-            fitted_params: applied.order,
+            fitted_params: fitted,
             ..Default::default()
         };
         match diagnose(&w, &cfg) {
@@ -109,51 +170,94 @@ pub fn residual_diagnostics(
         }
         whitening = fit;
     }
-    let mut warnings = Vec::new();
-    let seen = if whiten.is_some() {
-        whitened.as_ref()
-    } else {
-        raw.as_ref()
-    };
+    // The adaptive scale, repeated exactly as fdi_tests::Scaled runs it: started on the reference
+    // window's values, then one EWMA step per monitored sample.
+    let (mut scaled, mut scaled_error) = (None, None);
+    if let Some(cfg) = seen.scale.filter(|_| !seen.scaled.is_empty()) {
+        let reference = finite(base.get(skip..keeper.reference.len()).unwrap_or(&[]));
+        let mut scale = EwmaScale::from_reference(&reference, cfg.beta());
+        let r: Vec<f64> = base[keeper.reference.len()..]
+            .iter()
+            .map(|&e| scale.next(e))
+            .collect();
+        let dcfg = DiagnosticsConfig {
+            fitted_params: fitted,
+            ..Default::default()
+        };
+        match diagnose(&finite(&r), &dcfg) {
+            Ok(d) => scaled = Some(d),
+            Err(e) => scaled_error = Some(e.to_string()),
+        }
+    }
     let what = if whiten.is_some() {
         "whitened residual"
     } else {
         "residual"
     };
-    if let Some(d) = seen {
-        let failed: Vec<Assumption> = d
-            .failed
-            .iter()
-            .copied()
-            .filter(|a| !(scaled && *a == Assumption::ConstantVariance))
-            .collect();
-        if !failed.is_empty() {
-            let hint = match (whiten.is_some(), failed.contains(&Assumption::White)) {
-                (false, true) => {
-                    "; whiten it ([tests.whiten]) or calibrate the thresholds on comparable fault-free data"
-                }
-                (true, true) => {
-                    "; raise tests.whiten.max_order or calibrate the thresholds on comparable fault-free data"
-                }
-                _ if failed.contains(&Assumption::ConstantVariance) => {
+    let mut warnings = Vec::new();
+    let range = format!("fault-free part [{from_s}, {to_s}) s");
+    let mut warn = |what: String, d: &ResidualDiagnostics, hint_scale: bool| {
+        if d.failed.is_empty() {
+            return;
+        }
+        let failed = &d.failed;
+        let hint = match (whiten.is_some(), failed.contains(&Assumption::White)) {
+            (false, true) => {
+                "; whiten it ([tests.whiten]) or calibrate the thresholds on comparable fault-free data"
+            }
+            (true, true) => {
+                "; raise tests.whiten.max_order or calibrate the thresholds on comparable fault-free data"
+            }
+            _ if failed.contains(&Assumption::ConstantVariance) => {
+                if hint_scale {
+                    "; the adaptive scale did not absorb the variance change: shorten tests.scale.half_life"
+                } else {
                     "; for the mean tests an adaptive scale ([tests.scale]) absorbs a slow variance drift"
                 }
-                _ => "",
-            };
-            warnings.push(format!(
-                "residual diagnostics ({what}, fault-free part [{from_s}, {to_s}) s): {}: the nominal false-alarm rates are not to be trusted{hint}",
-                d.verdict_of(&failed)
-                    .strip_suffix(": the nominal thresholds of the residual tests do not hold")
-                    .unwrap_or_default()
-            ));
-        }
-    } else if let Some(e) = if whiten.is_some() {
-        &whitened_error
-    } else {
-        &raw_error
-    } {
+            }
+            _ => "",
+        };
         warnings.push(format!(
-            "residual diagnostics: not computed on the fault-free part [{from_s}, {to_s}) s: {e}"
+            "residual diagnostics ({what}, {range}): {}: the nominal false-alarm rates are not to be trusted{hint}",
+            d.verdict_of(failed)
+                .strip_suffix(": the nominal thresholds of the residual tests do not hold")
+                .unwrap_or_default()
+        ));
+    };
+    let unscaled_seen = if whiten.is_some() {
+        (&whitened, &whitened_error)
+    } else {
+        (&raw, &raw_error)
+    };
+    let mut errors = Vec::new();
+    // The unscaled residual: what every test sees without [tests.scale], or the tests it skips.
+    if seen.scale.is_none() || !seen.unscaled.is_empty() {
+        let what = if seen.scale.is_some() {
+            format!("{what}, seen by {}", seen.unscaled.join(", "))
+        } else {
+            what.to_string()
+        };
+        match unscaled_seen {
+            (Some(d), _) => warn(what, d, false),
+            (None, Some(e)) => errors.push(e.clone()),
+            (None, None) => {}
+        }
+    }
+    if seen.scale.is_some() && !seen.scaled.is_empty() {
+        let what = format!(
+            "scaled {what}, seen by {}",
+            seen.scaled.join(", ")
+        );
+        match (&scaled, &scaled_error) {
+            (Some(d), _) => warn(what, d, true),
+            (None, Some(e)) => errors.push(e.clone()),
+            (None, None) => {}
+        }
+    }
+    errors.dedup();
+    for e in errors {
+        warnings.push(format!(
+            "residual diagnostics: not computed on the {range}: {e}"
         ));
     }
     DiagnosticsReport {
@@ -166,6 +270,10 @@ pub fn residual_diagnostics(
         whitening,
         whitened,
         whitened_error,
+        scale_half_life_samples: seen.scale.filter(|_| scaled.is_some() || scaled_error.is_some()).map(|c| c.half_life),
+        scaled,
+        scaled_error,
+        scaled_tests: seen.scaled.clone(),
         warnings,
     }
 }
@@ -182,6 +290,7 @@ pub fn figure(dir: &Path, rep: &DiagnosticsReport) -> Result<Option<String>, App
             1,
             Marker::Triangle,
         ),
+        ("scaled residual", rep.scaled.as_ref(), 2, Marker::Square),
     ]
     .into_iter()
     .filter_map(|(l, d, c, m)| d.map(|d| (l, d, c, m)))
@@ -303,7 +412,7 @@ mod tests {
             })
             .collect();
         let k = keeper(&x, 2000);
-        let raw = residual_diagnostics(&k, None, false, 1e-3);
+        let raw = residual_diagnostics(&k, &Seen::plain(None), 1e-3);
         assert!(!raw.raw.as_ref().unwrap().white);
         assert_eq!(raw.warnings.len(), 1, "{:?}", raw.warnings);
         assert!(
@@ -312,7 +421,7 @@ mod tests {
             raw.warnings[0]
         );
         assert_eq!(raw.samples, 6000 - 2010);
-        let w = residual_diagnostics(&k, Some(10), false, 1e-3);
+        let w = residual_diagnostics(&k, &Seen::plain(Some(10)), 1e-3);
         assert_eq!(w.whitening.as_ref().unwrap().order, 1);
         let wd = w.whitened.as_ref().unwrap();
         assert!(wd.white, "{}", wd.verdict);
@@ -323,11 +432,72 @@ mod tests {
         assert_eq!(serde_json::from_str::<DiagnosticsReport>(&j).unwrap(), w);
     }
 
+    /// White Gaussian residual whose σ doubles linearly over the run: the unscaled residual fails
+    /// the constant-variance check, the scaled one (half-life 50 samples) passes it, and the
+    /// scaled series is exactly what `fdi_tests::Scaled` hands its inner test.
+    #[test]
+    fn the_scaled_residual_is_diagnosed_as_the_scaled_tests_see_it() {
+        use fdi_tests::{Reference, Scaled};
+        use fdi_traits::{Decision, Observation, ResidualTest};
+        let mut r = rng(5);
+        let n = 8000;
+        let x: Vec<f64> = (0..n)
+            .map(|k| (1.0 + k as f64 / n as f64) * standard_normal(&mut r))
+            .collect();
+        let k = keeper(&x, 2000);
+        let scale = ScaleConfig {
+            half_life: 50.0,
+            reference: Reference::Window {
+                start: 10,
+                len: 2000,
+            },
+        };
+        let seen = Seen {
+            whiten: None,
+            scale: Some(scale),
+            scaled: vec!["student".into()],
+            unscaled: vec!["fisher".into()],
+        };
+        let rep = residual_diagnostics(&k, &seen, 1e-3);
+        let raw = rep.raw.as_ref().unwrap();
+        assert!(raw.failed.contains(&Assumption::ConstantVariance), "{}", raw.verdict);
+        let sc = rep.scaled.as_ref().unwrap();
+        assert!(sc.failed.is_empty(), "{}", sc.verdict);
+        assert_eq!(rep.scaled_tests, ["student"]);
+        assert_eq!(rep.scale_half_life_samples, Some(50.0));
+        // one warning, for the unscaled residual the variance test sees
+        assert_eq!(rep.warnings.len(), 1, "{:?}", rep.warnings);
+        assert!(rep.warnings[0].contains("seen by fisher"), "{}", rep.warnings[0]);
+        // The series diagnosed is the one Scaled feeds its inner test: record it.
+        struct Tap(Vec<f64>);
+        impl ResidualTest<f64> for Tap {
+            fn name(&self) -> &str {
+                "tap"
+            }
+            fn update(&mut self, o: &Observation<'_, f64>) -> Decision {
+                self.0.push(o.innovation.error);
+                Decision::Warmup
+            }
+            fn reset(&mut self) {}
+        }
+        let mut t = Scaled::new(Tap(Vec::new()), scale).unwrap();
+        for (i, &v) in x.iter().enumerate() {
+            t.update(&Observation::of_residual(i as u64, v));
+        }
+        let tapped = &t.inner().0[2000..];
+        let mut es = EwmaScale::from_reference(&x[10..2010], scale.beta());
+        let mine: Vec<f64> = x[2010..].iter().map(|&e| es.next(e)).collect();
+        assert_eq!(tapped.len(), mine.len());
+        assert!(tapped.iter().zip(&mine).all(|(a, b)| a.to_bits() == b.to_bits()));
+        let j = serde_json::to_string(&rep).unwrap();
+        assert_eq!(serde_json::from_str::<DiagnosticsReport>(&j).unwrap(), rep);
+    }
+
     #[test]
     fn too_short_a_part_is_reported_not_failed() {
         let x: Vec<f64> = (0..40).map(|k| (k as f64).sin()).collect();
         let k = keeper(&x, 25);
-        let rep = residual_diagnostics(&k, None, false, 1.0);
+        let rep = residual_diagnostics(&k, &Seen::plain(None), 1.0);
         assert!(rep.raw.is_none());
         assert!(rep.raw_error.as_ref().unwrap().contains("at least 20"));
         assert!(
