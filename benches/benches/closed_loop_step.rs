@@ -10,6 +10,10 @@
 //! iteration continues the same run by 1000 samples (µs per iteration = ns per sample).
 //! Target (issue 7): ≤ 100 ns per sample.
 //!
+//! `closed_loop_step/lanes/<W>/<form>/f64/paper` (issue 13): W = `fdi::lanes::WIDTH` simulated
+//! runs (0..W of the null stream) through the lock-step group; time per **run-sample** (the
+//! group's time / W). The sources still run once per lane (docs/numerics.md, "Lock-step lanes").
+//!
 //! Run: `cargo bench -p fdi-benches --bench closed_loop_step -- --warm-up-time 1 --measurement-time 2`
 
 use std::hint::black_box;
@@ -20,6 +24,7 @@ use criterion::{
 use fdi::calibration::nominal_bank;
 use fdi::detector::{Detector, Source};
 use fdi::engine::{DetectorVisitor, visit_detector};
+use fdi::engine::{FormName, ScalarName};
 use fdi::error::AppError;
 use fdi::experiment::Experiment;
 use fdi::plugins::{BuiltinEstimators, BuiltinStructures};
@@ -104,6 +109,22 @@ fn benches(c: &mut Criterion) {
             )
             .expect("the reference detector builds");
         }
+    }
+    // closed_loop_step/lanes/<W>/<form>/f64/paper: WIDTH simulated runs (0..W, null stream) in
+    // lock-step; time per run-sample.
+    let w = fdi::lanes::WIDTH;
+    for form in [FormName::Delta, FormName::Shift] {
+        let exp = scenario(form, ScalarName::F64);
+        let srcs: Vec<Box<dyn Source>> = (0..w as u64)
+            .map(|l| {
+                Box::new(SimSource::new(&exp, l, RunKind::Null).expect("the reference loop builds"))
+                    as _
+            })
+            .collect();
+        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), srcs);
+        group.bench_function(format!("lanes/{w}/{}/f64/paper", form_name(form)), |b| {
+            b.iter_custom(&mut timed)
+        });
     }
     group.finish();
 }

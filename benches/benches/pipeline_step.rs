@@ -16,6 +16,11 @@
 //! `pipeline_step/<form>/<scalar>/paper2-regress-update` the structure's `regress` and the
 //! estimator's `update` called directly, without the detector.
 //!
+//! `pipeline_step/lanes/<W>/<form>/f64/paper2` (issue 13): the lock-step lanes engine's group of
+//! W = `fdi::lanes::WIDTH` runs (`fdi::engine::DetectorFactory::make_group`), each lane replaying
+//! its own fault-free record (runs 0..W), with the same tests and warm-up; the time is per
+//! **run-sample** (the group's time / W), i.e. comparable with the scalar id of the same form.
+//!
 //! Run: `cargo bench -p fdi-benches --bench pipeline_step -- --warm-up-time 1 --measurement-time 2`
 
 use std::hint::black_box;
@@ -26,6 +31,7 @@ use criterion::{
 use fdi::calibration::nominal_bank;
 use fdi::detector::Detector;
 use fdi::engine::{DetectorVisitor, visit_detector};
+use fdi::engine::{FormName, ScalarName};
 use fdi::error::AppError;
 use fdi::plugins::{BuiltinEstimators, BuiltinStructures};
 use fdi::registry::Scalar;
@@ -130,6 +136,30 @@ fn benches(c: &mut Criterion) {
                     .expect("the reference detector builds");
             }
         }
+    }
+    // pipeline_step/lanes/<W>/<form>/f64/paper2: WIDTH runs in lock-step, each replaying its own
+    // fault-free record (runs 0..W of the null stream); time per run-sample.
+    let w = fdi::lanes::WIDTH;
+    let replays: Vec<fdi_benches::Replay> = (0..w as u64)
+        .map(|l| {
+            fdi_benches::record_run(&base, l, WARM as usize + CYCLE).expect("the closed loop runs")
+        })
+        .collect();
+    for form in [FormName::Delta, FormName::Shift] {
+        let exp = scenario(form, ScalarName::F64);
+        let srcs: Vec<Box<dyn fdi::detector::Source>> = replays
+            .iter()
+            .map(|r| {
+                Box::new(fdi_benches::Replay {
+                    u: r.u.clone(),
+                    y: r.y.clone(),
+                }) as _
+            })
+            .collect();
+        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), srcs);
+        group.bench_function(format!("lanes/{w}/{}/f64/paper2", form_name(form)), |b| {
+            b.iter_custom(&mut timed)
+        });
     }
     group.finish();
 }

@@ -14,6 +14,11 @@
 //! the reported time is per update. Targets (issue 3): n = 3, f64, symmetric ≤ 25 ns; n = 10
 //! ≤ 100 ns; n = 50 ≤ 2.5 µs.
 //!
+//! `rls_step/lanes/<W>/<form>/symmetric/f64/3` (issue 13): the lock-step kernel
+//! ([`fdi::estimators::RlsLanes`]) updating W = [`fdi::lanes::WIDTH`] runs at once, each lane on its
+//! own stream of the same 256 inputs (lane l starts at input 64·l); the time is reported **per
+//! run-update** (the group's update / W), so it reads next to `rls_step/<form>/symmetric/f64/3`.
+//!
 //! Run: `cargo bench -p fdi-benches --bench rls_step -- --warm-up-time 1 --measurement-time 2 'rls_step/delta/.*/f64/3'`
 
 use std::hint::black_box;
@@ -24,8 +29,10 @@ use criterion::{
 };
 use fdi::estimators::{
     Chain, ConstantTrace, DeltaRls, DeltaUdRls, Directional, ExpForgetting, RandomWalk, RlsConfig,
-    ShiftRls, ShiftUdRls, TraceBounds, UpdateForm, shift_equivalent,
+    RlsLanes, ShiftRls, ShiftUdRls, TraceBounds, UpdateForm, shift_equivalent,
 };
+use fdi::lanes::WIDTH;
+use fdi::traits::Lanes;
 use fdi::traits::fixed::{Q15, Q31};
 use fdi::traits::{Estimator, PMat, PVec, ParamAlloc, Real, Regression};
 use nalgebra::{Const, DefaultAllocator, Dim, Dyn, U1};
@@ -244,10 +251,63 @@ fn reference<const N: usize>(g: &mut BenchmarkGroup<'_, WallTime>) {
     });
 }
 
+/// `rls_step/lanes/<W>/<form>/symmetric/f64/3` (module docs).
+fn lanes(g: &mut BenchmarkGroup<'_, WallTime>) {
+    const N: usize = 3;
+    let regs = inputs::<f64, Const<N>>(Const::<N>);
+    // Input i of lane l is regs[(i + 64 l) mod 256]: W different trajectories.
+    let lane_in: Vec<([Lanes<f64, WIDTH>; N], Lanes<f64, WIDTH>)> = (0..BATCH)
+        .map(|i| {
+            let r = |l: usize| &regs[(i + 64 * l) % BATCH];
+            (
+                core::array::from_fn(|j| Lanes(core::array::from_fn(|l| r(l).phi[j]))),
+                Lanes(core::array::from_fn(|l| r(l).y)),
+            )
+        })
+        .collect();
+    let dc = delta_cfg::<f64, Const<N>>(Const::<N>, UpdateForm::Symmetric);
+    let eq = shift_equivalent(&dc, LAMBDA).expect("valid mapping");
+    let delta = DeltaRls::new(dc, ExpForgetting::rate(LAMBDA)).unwrap();
+    let shift = ShiftRls::new(eq.config, eq.forgetting).unwrap();
+    let all = (1u64 << WIDTH) - 1;
+    for (form, est) in [
+        ("delta", RlsLanes::<f64, N, WIDTH>::from_rls(&delta)),
+        ("shift", RlsLanes::<f64, N, WIDTH>::from_rls(&shift)),
+    ] {
+        let est = est.expect("the symmetric update with exponential forgetting has a lane form");
+        // The trajectory is deterministic: check it once, outside the timing.
+        let mut probe = est.clone();
+        for (k, (phi, y)) in lane_in.iter().enumerate() {
+            probe
+                .update(k as u64, phi, *y, all)
+                .unwrap_or_else(|f| panic!("lanes/{form}: guard {} at {k}", f.guard));
+        }
+        g.bench_function(format!("lanes/{WIDTH}/{form}/symmetric/f64/{N}"), |b| {
+            b.iter_custom(|iters| {
+                // One iteration = one group update = WIDTH run-updates; report per run-update.
+                let mut total = Duration::ZERO;
+                let mut done = 0u64;
+                while done < iters {
+                    let m = ((iters - done) as usize).min(BATCH);
+                    let mut e = est.clone();
+                    let start = Instant::now();
+                    for (k, (phi, y)) in lane_in[..m].iter().enumerate() {
+                        let _ = black_box(e.update(k as u64, black_box(phi), *y, all));
+                    }
+                    total += start.elapsed();
+                    done += m as u64;
+                }
+                total / WIDTH as u32
+            })
+        });
+    }
+}
+
 fn rls_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("rls_step");
     reference::<3>(&mut g);
     reference::<10>(&mut g);
+    lanes(&mut g);
     for_scalars(&mut g);
     modifiers(&mut g);
     g.finish();

@@ -105,6 +105,82 @@ pub fn record(exp: &Experiment, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppErr
     Ok((u, y))
 }
 
+/// The lock-step group of [`fdi::lanes::WIDTH`] runs of `exp` with the given bank, warmed up by
+/// [`WARM`] samples of `srcs` (one per lane), and a closure timing `iters` batches of [`BATCH`]
+/// further samples: it returns the time **per run** (the group's time / WIDTH), so
+/// `pipeline_step/lanes/…` and `closed_loop_step/lanes/…` read as ns per run-sample next to the
+/// scalar ids. Panics (a bench setup failure) when the scenario has no lock-step form or a guard
+/// ends the lock-step.
+pub fn lane_group(
+    exp: &Experiment,
+    bank: &[fdi::engine::BankEntry],
+    mut srcs: Vec<Box<dyn Source>>,
+) -> impl FnMut(u64) -> std::time::Duration + use<> {
+    let mut group = exp
+        .factory
+        .make_group(bank)
+        .expect("the reference detector builds")
+        .expect("the reference scenario has a lock-step form");
+    let w = fdi::lanes::WIDTH;
+    assert_eq!(srcs.len(), w, "one source per lane");
+    let mut run = move |steps: u64| {
+        let mut refs: Vec<&mut dyn Source> = srcs.iter_mut().map(|s| &mut **s as _).collect();
+        let mut obs: Vec<Vec<&mut dyn fdi::detector::Observer>> =
+            (0..w).map(|_| Vec::new()).collect();
+        group
+            .run(&mut refs, steps, &mut obs)
+            .unwrap_or_else(|f| panic!("the group left lock-step at {}: {}", f.k, f.reason));
+    };
+    run(WARM);
+    move |iters| {
+        let start = std::time::Instant::now();
+        for _ in 0..iters {
+            run(BATCH as u64);
+        }
+        start.elapsed() / w as u32
+    }
+}
+
+/// A cyclic replay of a precomputed record as a source: sample k is `k` for k < [`WARM`], then
+/// `WARM + (k − WARM) mod CYCLE` (the `pipeline_step` convention).
+pub struct Replay {
+    /// Input samples.
+    pub u: Vec<f64>,
+    /// Output samples.
+    pub y: Vec<f64>,
+}
+
+impl Source for Replay {
+    fn dt(&self) -> f64 {
+        1e-4
+    }
+    fn next(&mut self, k: u64) -> Result<fdi::detector::Sample, AppError> {
+        let i = if k < WARM {
+            k as usize
+        } else {
+            WARM as usize + (k - WARM) as usize % CYCLE
+        };
+        Ok(fdi::detector::Sample {
+            w: f64::NAN,
+            u: self.u[i],
+            y: self.y[i],
+        })
+    }
+}
+
+/// The first `n` samples of fault-free run `run` (as [`record`] does for run 0).
+pub fn record_run(exp: &Experiment, run: u64, n: usize) -> Result<Replay, AppError> {
+    let mut src = SimSource::new(exp, run, RunKind::Null)?;
+    let mut u = Vec::with_capacity(n);
+    let mut y = Vec::with_capacity(n);
+    for k in 0..n as u64 {
+        let s = src.next(k)?;
+        u.push(s.u);
+        y.push(s.y);
+    }
+    Ok(Replay { u, y })
+}
+
 /// `n` deterministic N(0, 1) draws (SplitMix64 + Box–Muller; no RNG dependency).
 pub fn gaussian(n: usize, seed: u64) -> Vec<f64> {
     let mut s = seed;

@@ -50,8 +50,10 @@ pub struct GroupFallback {
 /// Up to [`WIDTH`] runs in lock-step, built fresh for one group (like a scalar detector for one
 /// run).
 pub trait GroupDetector {
-    /// Runs `steps` samples of `srcs[l]` through lane `l` (`srcs.len() ≤ WIDTH`), calling lane
-    /// `l`'s observers `obs[l]` after each sample.
+    /// Runs the next `steps` samples (k = samples run so far, …) of `srcs[l]` through lane `l`
+    /// (`srcs.len() ≤ WIDTH`, the same number on every call), calling lane `l`'s observers
+    /// `obs[l]` after each sample. A run is one call with all its samples; the benches call it in
+    /// batches.
     fn run(
         &mut self,
         srcs: &mut [&mut dyn Source],
@@ -70,6 +72,10 @@ type Est<FE, const N: usize> = Rls<f64, Const<N>, FE, AnyModifier<f64, Const<N>>
 struct LaneGroup<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> {
     dets: Vec<Detector<Model<F, O>, Est<FE, N>>>,
     rls: RlsLanes<f64, N, WIDTH>,
+    model: SecondOrder<f64, F, O>,
+    st: SecondOrderState<Lane>,
+    /// Samples run so far.
+    k: u64,
 }
 
 /// The lock-step group of `dets` (one fresh detector per lane, [`WIDTH`] of them, all of one
@@ -102,7 +108,14 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
             return None;
         }
         let rls = RlsLanes::from_rls(dets[0].estimator())?;
-        Some(Box::new(LaneGroup { rls, dets }))
+        let model = dets[0].model().inner().clone();
+        Some(Box::new(LaneGroup {
+            rls,
+            model,
+            st: SecondOrderState::<Lane>::zero(),
+            k: 0,
+            dets,
+        }))
     }
 }
 
@@ -121,16 +134,18 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
             "a group has at most WIDTH runs"
         );
         let fallback = |k: u64, reason: String| Err(GroupFallback { k, reason });
-        let model = self.dets[0].model().inner().clone();
+        let model = &self.model;
+        let st = &mut self.st;
         let scale = self.dets[0].model().sample_scale();
-        let mut st = SecondOrderState::<Lane>::zero();
         let mut samples = [crate::detector::Sample {
             w: 0.0,
             u: 0.0,
             y: 0.0,
         }; WIDTH];
         let used_mask: u64 = (1 << used) - 1;
-        for k in 0..steps {
+        let k0 = self.k;
+        for k in k0..k0 + steps {
+            self.k = k + 1;
             let mut u = Lane::splat(0.0);
             let mut y = Lane::splat(0.0);
             let mut missing = 0u64;
@@ -145,7 +160,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
                 }
                 samples[l] = s;
             }
-            let (phi, ok) = model.regress_lanes(&mut st, u, y);
+            let (phi, ok) = model.regress_lanes(st, u, y);
             let active = ok & used_mask & !missing;
             let phi_n: [Lane; N] = core::array::from_fn(|i| phi[i]);
             let (e, den) = match self.rls.update(k, &phi_n, y, active) {

@@ -122,3 +122,45 @@ fn configurations_without_a_lock_step_form_run_scalar_with_the_same_files() {
         false,
     );
 }
+
+/// `fdi montecarlo --bench-engines` runs both engines on the same study, says their rows are
+/// identical and writes nothing.
+#[test]
+fn bench_engines_prints_both_rates_and_checks_the_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.toml");
+    std::fs::write(&path, BASE).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fdi"))
+        .args([
+            "montecarlo",
+            "--runs",
+            "5",
+            "--threads",
+            "1",
+            "--quiet",
+            "--bench-engines",
+        ])
+        .arg(&path)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("10 runs (fault and fault-free) per repeat"),
+        "{text}"
+    );
+    assert!(text.contains("scalar engine:"), "{text}");
+    assert!(text.contains("lanes engine, 4 lanes:"), "{text}");
+    assert!(
+        text.contains("rows identical in every repeat: yes"),
+        "{text}"
+    );
+    // nothing written
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "{left:?}");
+}

@@ -250,6 +250,22 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 quiet,
                 force,
                 engine,
+                bench_engines: true,
+                ..
+            } => {
+                let _ = (out, force, engine);
+                study::bench_engines(reg, &scenario, runs, seed, threads, &shard, quiet)
+            }
+            Command::Montecarlo {
+                scenario,
+                runs,
+                seed,
+                threads,
+                shard,
+                out,
+                quiet,
+                force,
+                engine,
                 ..
             } => study::montecarlo(
                 reg, &scenario, runs, seed, threads, &shard, &out, quiet, force, engine,
@@ -532,6 +548,11 @@ pub enum Command {
         /// summary.json except the summary's `engine` record.
         #[arg(long, value_enum, default_value_t = crate::montecarlo::Engine::Scalar)]
         engine: crate::montecarlo::Engine,
+        /// Instead of a study: run the same study with the scalar and the lanes engine, three times
+        /// each, interleaved, and print runs/s of each and whether their rows are identical
+        /// (writes nothing; --engine, --out and --force are ignored).
+        #[arg(long)]
+        bench_engines: bool,
     },
     /// Word-length study: δ vs state-space shift vs direct-form z, f32 against f64, T = 10 ms … 10 µs;
     /// with --fixed the bit-true fixed-point sweep over the word length W.

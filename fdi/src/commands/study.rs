@@ -195,6 +195,104 @@ pub fn montecarlo(
     Ok(())
 }
 
+/// `fdi montecarlo --bench-engines`: the same study through both engines, three times each,
+/// interleaved (scalar, lanes, scalar, …), timed around `montecarlo::simulate` only (calibration
+/// included, no output written); prints runs/s per repeat and whether every repeat's rows equal
+/// the first scalar repeat's (compared by their `Debug` form: shortest round-trip floats, so equal
+/// strings mean equal values). Rows that differ are an internal error (exit 1).
+pub fn bench_engines(
+    reg: &Registry,
+    scenario: &Path,
+    runs: u64,
+    seed: Option<u64>,
+    threads: Option<usize>,
+    shard: &str,
+    quiet: bool,
+) -> Result<(), AppError> {
+    const REPEATS: usize = 3;
+    let mut sc = Scenario::load(scenario)?;
+    montecarlo::study_defaults(&mut sc);
+    let exp = Experiment::resolve(
+        reg,
+        &sc,
+        Overrides {
+            seed,
+            ..Overrides::default()
+        },
+    )?;
+    crate::budget::check_study(&exp, runs, crate::budget::sweep_points(&exp), false)?;
+    let shard = parse_shard(shard)?;
+    let engines = [montecarlo::Engine::Scalar, montecarlo::Engine::Lanes];
+    let mut rates = [[0.0f64; REPEATS]; 2];
+    let mut reference: Option<String> = None;
+    let mut identical = true;
+    let mut n_rows = 0;
+    let mut grouped = [0u64; 2];
+    for r in 0..REPEATS {
+        for (e, &engine) in engines.iter().enumerate() {
+            let opts = StudyOptions {
+                runs,
+                threads,
+                shard,
+                progress: Progress::new(true),
+                engine,
+            };
+            let t0 = std::time::Instant::now();
+            let study = montecarlo::simulate(reg, &exp, &opts)?;
+            let secs = t0.elapsed().as_secs_f64();
+            n_rows = study.rows.len();
+            rates[e][r] = n_rows as f64 / secs;
+            if engine == montecarlo::Engine::Lanes {
+                grouped = study.lane_groups;
+            }
+            let rows = format!("{:?}", study.rows);
+            match &reference {
+                None => reference = Some(rows),
+                Some(first) => identical &= *first == rows,
+            }
+            if !quiet {
+                eprint!(".");
+            }
+        }
+    }
+    if !quiet {
+        eprintln!();
+    }
+    let median = |v: &[f64; REPEATS]| {
+        let mut v = *v;
+        v.sort_by(f64::total_cmp);
+        v[REPEATS / 2]
+    };
+    let fmt = |v: &[f64; REPEATS]| {
+        v.iter()
+            .map(|x| format!("{x:.0}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let threads_used = threads.unwrap_or_else(rayon::current_num_threads);
+    print(&format!(
+        "{n_rows} runs (fault and fault-free) per repeat, {threads_used} thread(s), {REPEATS} repeats interleaved\n\
+         scalar engine:                 runs/s {}  (median {:.0})\n\
+         lanes engine, {} lanes:         runs/s {}  (median {:.0}; {} groups in lock-step, {} scalar)\n\
+         lanes / scalar (medians): {:.2}×; rows identical in every repeat: {}\n",
+        fmt(&rates[0]),
+        median(&rates[0]),
+        crate::lanes::WIDTH,
+        fmt(&rates[1]),
+        median(&rates[1]),
+        grouped[0],
+        grouped[1],
+        median(&rates[1]) / median(&rates[0]),
+        if identical { "yes" } else { "NO" }
+    ))?;
+    if !identical {
+        return Err(AppError::Internal(
+            "the lanes engine's rows differ from the scalar engine's (a bug: please report it with the scenario)".into(),
+        ));
+    }
+    Ok(())
+}
+
 /// `fdi merge`.
 pub fn merge(
     dirs: &[PathBuf],

@@ -351,8 +351,7 @@ impl RunObs<'_> {
         let diagnostics = self
             .keeper
             .map(|k| {
-                let d =
-                    crate::report::diagnostics::residual_diagnostics(&k, &ctx.seen, dt);
+                let d = crate::report::diagnostics::residual_diagnostics(&k, &ctx.seen, dt);
                 let seen = if whiten.is_some() { d.whitened } else { d.raw };
                 seen.as_ref().map(DiagnosticFlags::of).unwrap_or_default()
             })

@@ -244,10 +244,7 @@ pub fn residual_diagnostics(keeper: &ResidualKeeper, seen: &Seen, dt: f64) -> Di
         }
     }
     if seen.scale.is_some() && !seen.scaled.is_empty() {
-        let what = format!(
-            "scaled {what}, seen by {}",
-            seen.scaled.join(", ")
-        );
+        let what = format!("scaled {what}, seen by {}", seen.scaled.join(", "));
         match (&scaled, &scaled_error) {
             (Some(d), _) => warn(what, d, true),
             (None, Some(e)) => errors.push(e.clone()),
@@ -270,7 +267,10 @@ pub fn residual_diagnostics(keeper: &ResidualKeeper, seen: &Seen, dt: f64) -> Di
         whitening,
         whitened,
         whitened_error,
-        scale_half_life_samples: seen.scale.filter(|_| scaled.is_some() || scaled_error.is_some()).map(|c| c.half_life),
+        scale_half_life_samples: seen
+            .scale
+            .filter(|_| scaled.is_some() || scaled_error.is_some())
+            .map(|c| c.half_life),
         scaled,
         scaled_error,
         scaled_tests: seen.scaled.clone(),
@@ -460,14 +460,22 @@ mod tests {
         };
         let rep = residual_diagnostics(&k, &seen, 1e-3);
         let raw = rep.raw.as_ref().unwrap();
-        assert!(raw.failed.contains(&Assumption::ConstantVariance), "{}", raw.verdict);
+        assert!(
+            raw.failed.contains(&Assumption::ConstantVariance),
+            "{}",
+            raw.verdict
+        );
         let sc = rep.scaled.as_ref().unwrap();
         assert!(sc.failed.is_empty(), "{}", sc.verdict);
         assert_eq!(rep.scaled_tests, ["student"]);
         assert_eq!(rep.scale_half_life_samples, Some(50.0));
         // one warning, for the unscaled residual the variance test sees
         assert_eq!(rep.warnings.len(), 1, "{:?}", rep.warnings);
-        assert!(rep.warnings[0].contains("seen by fisher"), "{}", rep.warnings[0]);
+        assert!(
+            rep.warnings[0].contains("seen by fisher"),
+            "{}",
+            rep.warnings[0]
+        );
         // The series diagnosed is the one Scaled feeds its inner test: record it.
         struct Tap(Vec<f64>);
         impl ResidualTest<f64> for Tap {
@@ -488,7 +496,12 @@ mod tests {
         let mut es = EwmaScale::from_reference(&x[10..2010], scale.beta());
         let mine: Vec<f64> = x[2010..].iter().map(|&e| es.next(e)).collect();
         assert_eq!(tapped.len(), mine.len());
-        assert!(tapped.iter().zip(&mine).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(
+            tapped
+                .iter()
+                .zip(&mine)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
         let j = serde_json::to_string(&rep).unwrap();
         assert_eq!(serde_json::from_str::<DiagnosticsReport>(&j).unwrap(), rep);
     }
