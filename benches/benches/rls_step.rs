@@ -290,11 +290,14 @@ fn lanes(g: &mut BenchmarkGroup<'_, WallTime>) {
                 while done < iters {
                     let m = ((iters - done) as usize).min(BATCH);
                     let mut e = est.clone();
-                    let start = Instant::now();
-                    for (k, (phi, y)) in lane_in[..m].iter().enumerate() {
-                        let _ = black_box(e.update(k as u64, black_box(phi), *y, all));
-                    }
-                    total += start.elapsed();
+                    // The instruction set the lanes engine picks at run time.
+                    total += fdi::lanes::with_widest_isa(|| {
+                        let start = Instant::now();
+                        for (k, (phi, y)) in lane_in[..m].iter().enumerate() {
+                            let _ = black_box(e.update(k as u64, black_box(phi), *y, all));
+                        }
+                        start.elapsed()
+                    });
                     done += m as u64;
                 }
                 total / WIDTH as u32

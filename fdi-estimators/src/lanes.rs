@@ -134,7 +134,7 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
     /// missing sample). Returns the a-priori residual ε and the denominator `den` (the innovation's
     /// scale) of every lane (meaningful in the active ones), or the guard that fired, with the
     /// state untouched.
-    #[inline]
+    #[inline(always)]
     pub fn update(
         &mut self,
         k: u64,

@@ -33,6 +33,49 @@ use fdi_traits::{
 
 use crate::detector::{Detector, Observer, Source};
 
+/// The instruction set the lanes engine's loop runs with on this machine, as pulp's run-time
+/// detection finds it: `x86-64-v3` (AVX2: one 256-bit register holds the four f64 lanes),
+/// `x86-64-v4` (AVX-512), `aarch64-neon`, or `baseline` (the build's own target features, e.g.
+/// SSE2 on any x86-64).
+pub fn instruction_set() -> &'static str {
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    {
+        #[allow(unreachable_patterns)]
+        match pulp::Arch::new() {
+            pulp::Arch::V3(_) => "x86-64-v3",
+            pulp::Arch::Scalar => "baseline",
+            _ => "x86-64-v4",
+        }
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        #[allow(unreachable_patterns)]
+        match pulp::Arch::new() {
+            pulp::Arch::Scalar => "baseline",
+            _ => "aarch64-neon",
+        }
+    }
+    #[cfg(not(any(target_arch = "x86", target_arch = "x86_64", target_arch = "aarch64")))]
+    {
+        "baseline"
+    }
+}
+
+/// Runs `f` compiled (when inlined) for the widest instruction set found at run time — the
+/// dispatch the group loop uses, for callers that time lane kernels directly (the benches).
+#[inline(always)]
+pub fn with_widest_isa<R>(f: impl FnOnce() -> R) -> R {
+    struct Op<F>(F);
+    impl<R, F: FnOnce() -> R> pulp::WithSimd for Op<F> {
+        type Output = R;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _: S) -> R {
+            (self.0)()
+        }
+    }
+    pulp::Arch::new().dispatch(Op(f))
+}
+
 /// Runs per group (lanes). Four f64 lanes: one AVX2 register, two SSE2/NEON registers.
 pub const WIDTH: usize = 4;
 
@@ -128,6 +171,48 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
         steps: u64,
         obs: &mut [Vec<&mut dyn Observer>],
     ) -> Result<(), GroupFallback> {
+        /// The loop below compiled inside pulp's `#[target_feature]` context of the instruction set
+        /// found at run time (module docs, "Instruction set").
+        struct Op<'a, 'b, 'c, G> {
+            group: &'a mut G,
+            srcs: &'a mut [&'b mut dyn Source],
+            steps: u64,
+            obs: &'a mut [Vec<&'c mut dyn Observer>],
+        }
+        impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> pulp::WithSimd
+            for Op<'_, '_, '_, LaneGroup<F, O, FE, N>>
+        {
+            type Output = Result<(), GroupFallback>;
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
+                self.group.run_loop(self.srcs, self.steps, self.obs)
+            }
+        }
+        pulp::Arch::new().dispatch(Op {
+            group: self,
+            srcs,
+            steps,
+            obs,
+        })
+    }
+
+    fn physical_of(&self, l: usize, theta: &[f64]) -> Result<Vec<f64>, fdi_traits::FdiError> {
+        self.dets[l].physical_of(theta)
+    }
+
+    fn counters(&self, l: usize) -> GuardCounters {
+        self.rls.counters(l)
+    }
+}
+
+impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<F, O, FE, N> {
+    #[inline(always)]
+    fn run_loop(
+        &mut self,
+        srcs: &mut [&mut dyn Source],
+        steps: u64,
+        obs: &mut [Vec<&mut dyn Observer>],
+    ) -> Result<(), GroupFallback> {
         let used = srcs.len();
         assert!(
             used <= WIDTH && obs.len() == used,
@@ -206,13 +291,5 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
             }
         }
         Ok(())
-    }
-
-    fn physical_of(&self, l: usize, theta: &[f64]) -> Result<Vec<f64>, fdi_traits::FdiError> {
-        self.dets[l].physical_of(theta)
-    }
-
-    fn counters(&self, l: usize) -> GuardCounters {
-        self.rls.counters(l)
     }
 }

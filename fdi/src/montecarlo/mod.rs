@@ -74,12 +74,16 @@ pub enum Engine {
 }
 
 /// The engine that ran a study, as `summary.json` and `shard.json` record it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct EngineInfo {
     /// `scalar` or `lanes`.
     pub name: Engine,
     /// Runs per lock-step group (1 for the scalar engine).
     pub lane_width: u32,
+    /// The lanes engine's instruction set found at run time ([`crate::lanes::instruction_set`]);
+    /// absent for the scalar engine.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instruction_set: Option<String>,
 }
 
 impl EngineInfo {
@@ -91,6 +95,8 @@ impl EngineInfo {
                 Engine::Scalar => 1,
                 Engine::Lanes => crate::lanes::WIDTH as u32,
             },
+            instruction_set: (engine == Engine::Lanes)
+                .then(|| crate::lanes::instruction_set().to_string()),
         }
     }
 }

@@ -564,7 +564,7 @@ pub fn summary_of(
         scenario: m.scenario.clone(),
         runs: m.runs,
         seed: m.seed,
-        engine: m.engine,
+        engine: m.engine.clone(),
         conventions: Conventions::default(),
         sweep_keys: layout.keys.clone(),
         calibration,
