@@ -8,19 +8,29 @@
 //! φ(k) but not with the noise give a consistent estimate: θ̂ solves Σ ζ(φᵀθ − y) = 0.
 //!
 //! # Instruments from the excitation (two stages, per sample k)
-//! 1. a bank of `filters` cascaded first-order low-passes of rate p (1/s) driven by the excitation
-//!    w: z₀ = w, z_i(k+1) = z_i(k) + T·p·(z_{i−1}(k) − z_i(k)) (δ realisation; 0 < pT < 1), z(k)
+//! 1. a bank of `filters` filters of the excitation w ([`InstrumentBank`], `crate::instruments`):
+//!    cascaded equal-rate low-passes 1/(1 + δ/p)^i, or the orthonormal Laguerre functions of pole
+//!    p (both δ realisations, 0 < pT < 1; the same span, very different conditioning), z(k)
 //!    holding w up to k − 1. w is set by the experimenter, independent of the noise;
 //! 2. the projection of φ on z, Γ̂ (filters × n), by recursive least squares with the estimator's
-//!    own forgetting (P_z(0) = `pz0`·I): ζ(k) = Γ̂(k−1)ᵀ z(k) — the part of φ(k) the excitation
-//!    explains, i.e. an estimate of the noise-free regressor (two-stage least squares);
+//!    own forgetting (P_z(0) = `pz0`·I): ζ(k) = Γ̂ᵀ z(k) — the part of φ(k) the excitation
+//!    explains, i.e. an estimate of the noise-free regressor (two-stage least squares). With
+//!    `instrument_lag` = L = 0 the Γ̂ of sample k − 1 is used; with L > 0 a snapshot taken every L
+//!    samples and used from the next snapshot on, so L … 2L samples old (below);
 //! 3. the IV update of (θ̂, P) with ζ(k) (the kernel below), then Γ̂ is updated with (z(k), φ(k))
-//!    and the bank is advanced with w(k).
+//!    and the bank is advanced with w(k) — also when the IV update was skipped.
 //!
-//! For the first `warmup` updates ζ = φ (plain RLS) while Γ̂ converges; at the switch P is
-//! multiplied by [`WARMUP_DISCOUNT`] = 100, so the (biased) least-squares information of the warm-up
-//! counts as 1 % of its samples, while P keeps a shape that makes the first IV steps small (a reset
-//! to P(0) makes den = Γ + T·φᵀPζ change sign with still-poor instruments).
+//! **Why a lag.** Γ̂(k − 1) is a least-squares fit of the noisy φ(j), j < k; its error is a
+//! weighted sum of the regressor noise φ̃(j) of the recent past, which is correlated with the
+//! equation error e(k) (coloured: e = A(δ)/E(δ)·n, and in closed loop the noise also moves u).
+//! So ζ(k) = Γ̂(k − 1)ᵀz(k) has a small component correlated with e(k), and Σ ζ e ≠ 0 in finite
+//! samples: the many-instruments bias of two-stage least squares, of order (filters/N) × the
+//! least-squares bias and growing with the number of filters (measured on the MLV study: 6, 10, 16
+//! filters give a1 biases of +2.5, +2.7, +3.3 %). A projection that is at least L samples old,
+//! with L longer than the correlation time of φ̃ and e, is (nearly) independent of e(k) — the
+//! split-sample remedy of econometrics — and then more filters help instead of hurting. The
+//! consistency condition is the usual one: E[z(k) e(k)] = 0 (w independent of the noise) and
+//! E[ζ φᵀ] non-singular (w excites the closed loop persistently, of order ≥ n).
 //!
 //! # The kernel (delta form c = T, w = Γ, f = 1/(1 − λT); shift form c = 1, w = f⁻¹ = λz)
 //! ```text
@@ -50,6 +60,8 @@ use fdi_traits::{
 use nalgebra::{DefaultAllocator, Dim};
 
 use crate::form::RlsForm;
+use crate::instruments::Bank;
+pub use crate::instruments::InstrumentBank;
 
 /// Factor on P at the end of the RLS warm-up (module docs).
 pub const WARMUP_DISCOUNT: f64 = 100.0;
@@ -256,14 +268,21 @@ pub struct IvConfig {
     pub lambda: f64,
     /// P(0), column-major n × n, delta form (e.g. the structure's SPEC 3.5 P(0)).
     pub p0: Vec<f64>,
+    /// Which filter bank ([`InstrumentBank`]).
+    pub bank: InstrumentBank,
     /// Number of excitation filters (≥ n, ≤ [`MAX_FILTERS`]).
     pub filters: usize,
-    /// Their rate p, 1/s (0 < p·T < 1; about the plant's bandwidth).
+    /// Their rate p, 1/s (0 < p·T < 1; about the plant's bandwidth): the low-passes' rate, or the
+    /// Laguerre pole.
     pub filter_rate: f64,
     /// P_z(0) = pz0·I of the projection's least squares (> 0; large: little prior).
     pub pz0: f64,
     /// Updates with ζ = φ (plain RLS) before the instruments are used.
     pub warmup: u64,
+    /// Instrument lag L in samples (0: none): ζ(k) uses a snapshot of Γ̂ that is L … 2L samples
+    /// old (taken every L samples), so the instruments do not depend on the recent noise the
+    /// equation error e(k) is correlated with (module docs). Needs `warmup` ≥ 2L.
+    pub instrument_lag: u64,
 }
 
 /// Recursive instrumental variables, instruments from the known excitation (module docs).
@@ -277,11 +296,17 @@ where
     cov: PMat<T, Np>,
     phi: Vec<T>,
     zeta: Vec<T>,
-    /// Filter bank z (nz).
-    z: Vec<T>,
-    rate: T,
+    /// Filter bank (nz outputs z).
+    bank: Bank<T>,
     /// Projection Γ̂, column-major nz × n.
     gam: Vec<T>,
+    /// With a lag: the snapshot of Γ̂ the instruments use, and the next one (module docs).
+    gam_used: Vec<T>,
+    gam_next: Vec<T>,
+    /// Instrument lag in samples (0: Γ̂(k − 1) itself).
+    lag: u64,
+    /// Samples the projection has taken.
+    projected: u64,
     /// P_z, column-major nz × nz, its candidate buffer and its initial value.
     pz: Vec<T>,
     pz0: T,
@@ -341,6 +366,15 @@ where
                 format!("must be finite and > 0, got {}", cfg.pz0),
             ));
         }
+        if cfg.instrument_lag > 0 && cfg.warmup < 2 * cfg.instrument_lag {
+            return Err(FdiError::invalid(
+                "instrument_lag",
+                format!(
+                    "the first snapshot of the instruments' projection is ready after 2 lags: needs warmup ≥ 2·instrument_lag, got warmup = {} and instrument_lag = {} samples",
+                    cfg.warmup, cfg.instrument_lag
+                ),
+            ));
+        }
         let nz = cfg.filters;
         let mut pz = vec![T::zero(); nz * nz];
         for i in 0..nz {
@@ -351,9 +385,12 @@ where
             cov: PMat::<T, Np>::zeros_generic(np, np),
             phi: vec![T::zero(); n],
             zeta: vec![T::zero(); n],
-            z: vec![T::zero(); nz],
-            rate: T::lit(pt),
+            bank: Bank::new(cfg.bank, nz, cfg.filter_rate, cfg.dt),
             gam: vec![T::zero(); nz * n],
+            gam_used: vec![T::zero(); nz * n],
+            gam_next: vec![T::zero(); nz * n],
+            lag: cfg.instrument_lag,
+            projected: 0,
             pz,
             pz0: T::lit(cfg.pz0),
             gz: vec![T::zero(); nz],
@@ -379,7 +416,7 @@ where
     /// Stage 2 of the instruments, then the projection's update and the bank's advance.
     fn step(&mut self, reg: &Regression<T, Np>, w: Option<T>) -> Result<Innovation<T>, FdiError> {
         let n = self.kernel.n;
-        let nz = self.z.len();
+        let nz = self.bank.len();
         for (o, x) in self.phi.iter_mut().zip(reg.phi.iter()) {
             *o = *x;
         }
@@ -389,11 +426,17 @@ where
             self.kernel.scale_covariance(T::lit(WARMUP_DISCOUNT));
         }
         if use_iv {
+            // Lagged instruments use the snapshot of Γ̂ taken `lag`…2·`lag` samples ago.
+            let gam = if self.lag > 0 {
+                &self.gam_used
+            } else {
+                &self.gam
+            };
             for j in 0..n {
-                let col = &self.gam[j * nz..(j + 1) * nz];
+                let col = &gam[j * nz..(j + 1) * nz];
                 self.zeta[j] = col
                     .iter()
-                    .zip(&self.z)
+                    .zip(self.bank.outputs())
                     .fold(T::zero(), |a, (g, z)| a + *g * *z);
             }
         } else {
@@ -408,14 +451,16 @@ where
         }
         let (eps, den) = match self.kernel.update(reg.k, &self.phi, &self.zeta, reg.y) {
             Ok((eps, den)) if !den.is_finite() => {
+                // Skipped θ̂/P update; the instruments' projection and bank still take sample k.
                 self.counters.bound_activations += 1;
-                return Ok(Innovation {
-                    k: reg.k,
-                    error: eps,
-                    scale: self.kernel.w,
-                });
+                (eps, self.kernel.w)
             }
-            Ok(x) => x,
+            Ok(x) => {
+                self.updates += 1;
+                self.counters.updates += 1;
+                self.publish();
+                x
+            }
             Err(e) => {
                 if matches!(e, FdiError::NonFinite { .. }) {
                     self.counters.rejected_non_finite += 1;
@@ -423,20 +468,17 @@ where
                 return Err(e);
             }
         };
-        self.updates += 1;
-        self.counters.updates += 1;
-        self.publish();
         if let Some(w) = w {
+            let z = self.bank.outputs();
             // Projection: Γ̂ ← Γ̂ + g_z (φ − Γ̂ᵀz)ᵀ, g_z = P_z z/(1 + zᵀP_z z), P_z ← f(P_z − g_z zᵀP_z).
             for i in 0..nz {
                 let mut a = T::zero();
                 for j in 0..nz {
-                    a += self.pz[j * nz + i] * self.z[j];
+                    a += self.pz[j * nz + i] * z[j];
                 }
                 self.gz[i] = a;
             }
-            let s = self
-                .z
+            let s = z
                 .iter()
                 .zip(&self.gz)
                 .fold(T::zero(), |a, (z, g)| a + *z * *g);
@@ -449,10 +491,7 @@ where
             }
             for j in 0..n {
                 let col = &mut self.gam[j * nz..(j + 1) * nz];
-                let pred = col
-                    .iter()
-                    .zip(&self.z)
-                    .fold(T::zero(), |a, (g, z)| a + *g * *z);
+                let pred = col.iter().zip(z).fold(T::zero(), |a, (g, z)| a + *g * *z);
                 let r = (self.phi[j] - pred) / d;
                 for (g, gz) in col.iter_mut().zip(&self.gz) {
                     *g += *gz * r;
@@ -464,12 +503,18 @@ where
                     step: reg.k,
                 });
             }
-            // Bank: z_i(k+1) = z_i + pT (z_{i−1} − z_i), z_{−1} = w(k).
-            let mut prev = w;
-            for zi in self.z.iter_mut() {
-                let old = *zi;
-                *zi = old + self.rate * (prev - old);
-                prev = old;
+            self.bank.advance(w);
+            if !self.bank.is_finite() {
+                return Err(FdiError::NonFinite {
+                    what: "IV instrument bank",
+                    step: reg.k,
+                });
+            }
+            self.projected += 1;
+            if self.lag > 0 && self.projected % self.lag == 0 {
+                // Snapshots: the one in use is at least `lag` samples old (module docs).
+                core::mem::swap(&mut self.gam_used, &mut self.gam_next);
+                self.gam_next.copy_from_slice(&self.gam);
             }
         }
         Ok(Innovation {
@@ -505,9 +550,14 @@ where
 
     fn reset(&mut self) {
         self.kernel.reset();
-        self.z.iter_mut().for_each(|x| *x = T::zero());
-        self.gam.iter_mut().for_each(|x| *x = T::zero());
-        let nz = self.z.len();
+        self.bank.reset();
+        self.gam
+            .iter_mut()
+            .chain(self.gam_used.iter_mut())
+            .chain(self.gam_next.iter_mut())
+            .for_each(|x| *x = T::zero());
+        self.projected = 0;
+        let nz = self.bank.len();
         self.pz.iter_mut().for_each(|x| *x = T::zero());
         for i in 0..nz {
             self.pz[i * nz + i] = self.pz0;

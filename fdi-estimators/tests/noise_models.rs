@@ -27,10 +27,12 @@ fn iv_cfg(n: usize, lambda: f64) -> IvConfig {
         gamma: 1.0,
         lambda,
         p0: eye(n, P_D0),
+        bank: InstrumentBank::LowPass,
         filters: 6,
         filter_rate: 20.0,
         pz0: 1e4,
         warmup: 0,
+        instrument_lag: 0,
     }
 }
 
@@ -113,11 +115,22 @@ fn iv_without_excitation_is_rls() {
 /// θ·x + 0.8·n + e. Least squares converges to θ·σx²/(σx² + σn²) + 0.8·σn²/(σx² + σn²) (here
 /// σn² = σx²-ish: far from θ); the instruments from w are uncorrelated with n and e, so IV converges to θ.
 fn errors_in_variables<T: Real>() -> (f64, f64) {
+    errors_in_variables_with::<T>(InstrumentBank::LowPass, 4, 0)
+}
+
+/// [`errors_in_variables`] with another bank, bank size and instrument lag (samples).
+fn errors_in_variables_with<T: Real>(
+    bank: InstrumentBank,
+    filters: usize,
+    instrument_lag: u64,
+) -> (f64, f64) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
     let cfg = IvConfig {
         lambda: 0.0,
         warmup: 200,
-        filters: 4,
+        instrument_lag,
+        bank,
+        filters,
         ..iv_cfg(1, 0.0)
     };
     let mut iv = Iv::<T, Const<1>, Delta>::new(&cfg, Const::<1>).unwrap();
@@ -155,7 +168,30 @@ for_each_real!(iv_is_consistent_where_ls_is_biased, |T| {
     // chips is ≈ 0.5; σn² = 0.09, so the LS limit is ≈ 1.5 − 0.7·0.09/0.59 ≈ 1.39.
     assert!(ls.abs() > 0.05, "LS error {ls}");
     assert!(iv.abs() < 0.01, "IV error {iv} (LS {ls})");
+    // The orthonormal Laguerre bank, with and without an instrument lag of 50 samples (≥ the
+    // equation error's correlation length here, which is 1: e and n are white): consistent too.
+    for (m, lag) in [(4, 0), (8, 0), (8, 50)] {
+        let (iv, ls2) = errors_in_variables_with::<T>(InstrumentBank::Laguerre, m, lag);
+        assert_eq!(ls, ls2);
+        assert!(
+            iv.abs() < 0.01,
+            "Laguerre {m}, lag {lag}: IV error {iv} (LS {ls})"
+        );
+    }
 });
+
+/// The Laguerre functions and the low-pass cascade of one pole p and length m span the same space,
+/// {N(δ)/(δ + p)^m : deg N < m}, so the projection of φ on either bank — the two-stage instruments
+/// — is the same up to the projection's prior P_z(0) = pz0·I (its effect decays like
+/// 1/(pz0·λ_min(Σ z zᵀ))) and rounding; the IV estimates agree to that order.
+#[test]
+fn laguerre_and_low_pass_banks_give_the_same_instruments() {
+    let (low, _) = errors_in_variables_with::<f64>(InstrumentBank::LowPass, 4, 0);
+    let (lag, _) = errors_in_variables_with::<f64>(InstrumentBank::Laguerre, 4, 0);
+    // Here pz0 = 1e4 against Σ z zᵀ of 40 000 samples: the prior is negligible and what remains is
+    // the low-pass bank's ill-conditioned rounding (measured 9e-11 on θ = 1.5).
+    assert!((lag - low).abs() < 1e-8, "low-pass {low}, Laguerre {lag}");
+}
 
 /// ARMAX(1, 1, 1): y(k) = a·y(k−1) + b·u(k−1) + e(k) + c·e(k−1). With φ = [y(k−1), u(k−1)] the
 /// equation error e(k) + c·e(k−1) is correlated with y(k−1) (through c·e(k−1)), so LS is biased:
@@ -221,6 +257,7 @@ fn each_validation_branch_names_its_field() {
     assert_eq!(
         field(
             iv(IvConfig {
+                bank: InstrumentBank::LowPass,
                 filters: 1,
                 ..iv_cfg(2, 0.0)
             })
@@ -231,6 +268,7 @@ fn each_validation_branch_names_its_field() {
     assert_eq!(
         field(
             iv(IvConfig {
+                bank: InstrumentBank::LowPass,
                 filters: 33,
                 ..iv_cfg(2, 0.0)
             })
@@ -277,6 +315,17 @@ fn each_validation_branch_names_its_field() {
             .unwrap_err()
         ),
         "gamma"
+    );
+    assert_eq!(
+        field(
+            iv(IvConfig {
+                warmup: 99,
+                instrument_lag: 50,
+                ..iv_cfg(2, 0.0)
+            })
+            .unwrap_err()
+        ),
+        "instrument_lag"
     );
     assert!(matches!(
         iv(IvConfig {

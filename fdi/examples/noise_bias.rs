@@ -1,6 +1,8 @@
 //! The bias-versus-noise-level table of docs/numerics.md ("Estimators with a noise model"):
 //! `cargo run --release -p fdi --example noise_bias [runs] [duration_s]` (defaults 20 runs, 3 s).
-//! Prints the markdown table and writes `out/noise_bias.json` (the rows).
+//! Prints the markdown table and writes `out/noise_bias.json` (the rows). Environment:
+//! `NOISE_BIAS_STDS` (σ list, m), `NOISE_BIAS_ESTIMATORS`, `NOISE_BIAS_DT` (s), `NOISE_BIAS_AR`
+//! (the AR(1) coefficient per sample) and `NOISE_BIAS_EXTRA` (estimator tables, TOML).
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -20,6 +22,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .split(',')
             .map(|s| s.trim().parse())
             .collect::<Result<_, _>>()?;
+    }
+    if let Ok(ar) = std::env::var("NOISE_BIAS_AR") {
+        study.ar = ar.parse()?;
+    }
+    if let Ok(dt) = std::env::var("NOISE_BIAS_DT") {
+        study.dt = dt.parse()?;
     }
     if let Ok(e) = std::env::var("NOISE_BIAS_ESTIMATORS") {
         study.estimators = e.split(',').map(|s| s.trim().to_string()).collect();

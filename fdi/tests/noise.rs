@@ -124,29 +124,42 @@ fn noise_keys_sweep() {
     assert_eq!(exp.noise.variance_drift.unwrap().period, 1.2);
 }
 
-/// Issue 16 item 4's claim at one noise level (docs/numerics.md, "Estimators with a noise model"):
-/// on the closed-loop MLV with AR(1) (ρ = 0.8) measurement noise of σ = 6 µm, dt = 50 µs, 3 s runs,
-/// least squares (rls, λ = 0) is biased by more than 10 % on a0 and b0 (measured +11.2 %, +11.4 %
-/// over 200 runs), instrumental variables from the excitation by less than 1 % (+0.5 %, +0.3 %);
-/// a1 carries the structural O(dt) bias of +0.9 % (noise-free) plus ≈ 1 % from the noise.
-/// 100 runs per estimator (same data for both).
+fn bias_rows(study: &fdi::noise_bias::BiasStudy) -> Vec<fdi::noise_bias::BiasRow> {
+    fdi::noise_bias::run(&fdi::plugins::builtin(), study).unwrap()
+}
+
+fn cell(rows: &[fdi::noise_bias::BiasRow], est: &str, p: &str) -> fdi::noise_bias::BiasRow {
+    rows.iter()
+        .find(|r| r.estimator == est && r.parameter == p)
+        .unwrap()
+        .clone()
+}
+
+/// Issue 16 item 4 at the table's setup (docs/numerics.md, "Estimators with a noise model"): the
+/// closed-loop MLV with AR(1) (ρ = 0.8) measurement noise of σ = 6 µm, dt = 50 µs, 3 s runs. Least
+/// squares (rls, λ = 0) is biased by more than 10 % on a0 and b0 (and by < −8 % on a1); instrumental
+/// variables from the excitation (`iv`'s defaults: 12 Laguerre functions, instrument lag 20 ms) are
+/// consistent, so what is left of their bias is
+/// * the structural O(dt) bias of the `paper2` structure (no sampling zeros), shown by the
+///   noise-free run: the same model mismatch least squares sees — with instruments that nearly span
+///   the noise-free regressor, IV's noise-free limit is LS's (within 0.2 points) — below 1 % here;
+/// * a finite-sample part (the IV ratio bias, O(1/N)), which must not be distinguishable from
+///   < 1 % at 95 %.
+/// a0 and b0 meet the goal (< 1 %). a1 does not at this dt: its structural part alone is +0.77 %
+/// and the total +1.00 ± 0.21 % (2 000 runs); asserted below 2 %. The goal on all three is
+/// asserted at dt = 25 µs (next test). 100 runs per estimator, the same data for both.
 #[test]
 fn iv_removes_the_least_squares_bias_of_coloured_noise() {
-    let study = fdi::noise_bias::BiasStudy {
-        stds: vec![6e-6],
-        runs: 100,
+    let study = |std: f64, runs: u64| fdi::noise_bias::BiasStudy {
+        stds: vec![std],
+        runs,
         estimators: vec!["rls".into(), "iv".into()],
         ..Default::default()
     };
-    let rows = fdi::noise_bias::run(&fdi::plugins::builtin(), &study).unwrap();
-    let get = |est: &str, p: &str| {
-        rows.iter()
-            .find(|r| r.estimator == est && r.parameter == p)
-            .unwrap()
-            .clone()
-    };
+    let rows = bias_rows(&study(6e-6, 100));
+    let clean = bias_rows(&study(0.0, 1));
     for p in ["a0", "b0"] {
-        let (ls, iv) = (get("rls", p), get("iv", p));
+        let (ls, iv) = (cell(&rows, "rls", p), cell(&rows, "iv", p));
         assert!(ls.bias - ls.ci95 > 0.10, "LS {p}: {ls:?}");
         assert!(iv.bias.abs() < 0.01, "IV {p}: {iv:?}");
         assert!(
@@ -154,9 +167,46 @@ fn iv_removes_the_least_squares_bias_of_coloured_noise() {
             "IV {p}: {iv:?}, LS {ls:?}"
         );
     }
-    let (ls, iv) = (get("rls", "a1"), get("iv", "a1"));
+    let (ls, iv) = (cell(&rows, "rls", "a1"), cell(&rows, "iv", "a1"));
     assert!(ls.bias + ls.ci95 < -0.08, "LS a1: {ls:?}");
-    assert!(iv.bias.abs() < 0.03, "IV a1: {iv:?}");
+    let (ls0, iv0) = (cell(&clean, "rls", "a1"), cell(&clean, "iv", "a1"));
+    assert!(iv0.bias.abs() < 0.01, "IV a1 noise-free: {iv0:?}");
+    assert!(
+        (iv0.bias - ls0.bias).abs() < 0.002,
+        "noise-free IV {iv0:?}, LS {ls0:?}"
+    );
+    assert!(
+        (iv.bias - iv0.bias).abs() - iv.ci95 < 0.01,
+        "IV a1's noise-induced part: {iv:?}, noise-free {iv0:?}"
+    );
+    assert!(iv.bias.abs() < 0.02, "IV a1: {iv:?}");
+}
+
+/// The goal of issue 16 item 4 on all three parameters: the same sensor sampled at dt = 25 µs — the
+/// same continuous-time AR(1) noise (per-sample ρ = √0.8, so the correlation time and the in-band
+/// noise density are those of the 50 µs setup), σ = 8 µm. The structural O(dt) bias halves
+/// (theory: ∝ dt; noise-free IV a1 +0.39 % against +0.77 % at 50 µs, asserted here below 0.5 %),
+/// least squares is biased by more than 10 % on every parameter, IV by less than 1 % on every one.
+/// 200 runs per estimator (the docs' table cell).
+#[test]
+fn iv_meets_the_one_per_cent_goal_at_25_microseconds() {
+    let study = |std: f64, runs: u64| fdi::noise_bias::BiasStudy {
+        dt: 2.5e-5,
+        ar: 0.8f64.sqrt(),
+        stds: vec![std],
+        runs,
+        estimators: vec!["rls".into(), "iv".into()],
+        ..Default::default()
+    };
+    let rows = bias_rows(&study(8e-6, 200));
+    let clean = bias_rows(&study(0.0, 1));
+    for p in ["a0", "a1", "b0"] {
+        let (ls, iv) = (cell(&rows, "rls", p), cell(&rows, "iv", p));
+        assert!(ls.bias.abs() - ls.ci95 > 0.10, "LS {p}: {ls:?}");
+        assert!(iv.bias.abs() < 0.01, "IV {p}: {iv:?}");
+        let iv0 = cell(&clean, "iv", p);
+        assert!(iv0.bias.abs() < 0.005, "IV {p} noise-free: {iv0:?}");
+    }
 }
 
 /// The noise estimators' tables are validated with their own keys.
@@ -186,6 +236,14 @@ fn noise_estimator_keys_are_validated() {
     assert_eq!(
         key("[estimator]\nkind = \"iv\"\n[estimator.iv]\nlambda = -1.0"),
         "estimator.iv.lambda"
+    );
+    assert_eq!(
+        key("[estimator]\nkind = \"iv\"\n[estimator.iv]\nwarmup = 0.1\ninstrument_lag = 0.06"),
+        "estimator.iv.instrument_lag"
+    );
+    assert_eq!(
+        key("[estimator]\nkind = \"iv\"\n[estimator.iv]\ninstrument_lag = -1.0"),
+        "estimator.iv.instrument_lag"
     );
     assert_eq!(
         key("[estimator]\nkind = \"els\"\n[estimator.els]\norder = 0"),

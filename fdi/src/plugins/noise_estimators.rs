@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use nalgebra::{DefaultAllocator, Dim};
 
-use fdi_estimators::{Els, ElsConfig, Iv, IvConfig, MAX_FILTERS, MAX_NOISE_ORDER};
+use fdi_estimators::{Els, ElsConfig, InstrumentBank, Iv, IvConfig, MAX_FILTERS, MAX_NOISE_ORDER};
 use fdi_traits::{OperatorForm, PMat, PVec, ParamAlloc, Real};
 
 use super::estimators::{check_common, check_lambda, covariance_scale_of};
@@ -105,6 +105,26 @@ impl EstimatorPlugin for ElsEstimator {
     }
 }
 
+/// `[estimator.iv] bank`: the excitation filter bank (fdi-estimators' `instruments` module).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BankKind {
+    /// Cascaded equal-rate first-order low-passes (nearly collinear).
+    LowPass,
+    /// Orthonormal Laguerre functions with pole `filter_rate` (δ realisation).
+    #[default]
+    Laguerre,
+}
+
+impl From<BankKind> for InstrumentBank {
+    fn from(b: BankKind) -> Self {
+        match b {
+            BankKind::LowPass => InstrumentBank::LowPass,
+            BankKind::Laguerre => InstrumentBank::Laguerre,
+        }
+    }
+}
+
 /// `[estimator.iv]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -113,16 +133,22 @@ pub struct IvTable {
     pub gamma: f64,
     /// Forgetting rate λ, 1/s (0: none), also of the instruments' projection.
     pub lambda: f64,
-    /// Number of excitation low-passes (≥ the parameter count). They share one rate, so many of them
-    /// are nearly collinear and the projection ill-conditioned: 10 already made the recursion's
-    /// den = Γ + T·φᵀPζ change sign on the MLV study (refused as a numerical error); 6 works.
+    /// The excitation filter bank: `"laguerre"` (default) or `"low_pass"` (the first bank).
+    pub bank: BankKind,
+    /// Number of excitation filters (≥ the parameter count). The low-passes share one rate, so many
+    /// of them are nearly collinear: 10 of them leave the projection unconverged on the MLV study
+    /// (1 425 skipped updates in 100 runs); the orthonormal Laguerre bank takes 12–24.
     pub filters: usize,
-    /// Their rate p, 1/s (0 < p·dt < 1; about the structure's η).
+    /// Their rate p, 1/s (0 < p·dt < 1): the low-passes' rate or the Laguerre pole (about the
+    /// closed loop's bandwidth; the MLV study: 150).
     pub filter_rate: f64,
     /// Prior P_z(0) = pz0·I of the projection (excitation units⁻²).
     pub pz0: f64,
     /// Samples of plain RLS before the instruments are used, s.
     pub warmup: f64,
+    /// Instrument lag, s (0: none): the instruments use a snapshot of the projection at least this
+    /// old, refreshed this often (≤ warmup/2).
+    pub instrument_lag: f64,
 }
 
 impl Default for IvTable {
@@ -130,10 +156,12 @@ impl Default for IvTable {
         IvTable {
             gamma: 1.0,
             lambda: 5.0,
-            filters: 6,
-            filter_rate: 300.0,
+            bank: BankKind::Laguerre,
+            filters: 12,
+            filter_rate: 150.0,
             pz0: 1e6,
             warmup: 0.3,
+            instrument_lag: 0.02,
         }
     }
 }
@@ -169,7 +197,18 @@ impl EstimatorPlugin for IvEstimator {
             ));
         }
         ConfigIssue::positive("pz0", c.pz0)?;
-        ConfigIssue::non_negative("warmup", c.warmup)
+        ConfigIssue::non_negative("warmup", c.warmup)?;
+        ConfigIssue::non_negative("instrument_lag", c.instrument_lag)?;
+        if (c.instrument_lag / dt).round() > (c.warmup / dt).round() / 2.0 {
+            return Err(ConfigIssue::new(
+                "instrument_lag",
+                format!(
+                    "must be at most warmup/2 (the first snapshot of the projection is ready after two lags), got {} s with warmup = {} s",
+                    c.instrument_lag, c.warmup
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn covariance_scale(c: &IvTable, form: OperatorForm, dt: f64) -> f64 {
@@ -191,10 +230,12 @@ impl EstimatorPlugin for IvEstimator {
             gamma: c.gamma,
             lambda: c.lambda,
             p0: p0_of(ctx),
+            bank: c.bank.into(),
             filters: c.filters,
             filter_rate: c.filter_rate,
             pz0: c.pz0,
             warmup: (c.warmup / ctx.dt).round() as u64,
+            instrument_lag: (c.instrument_lag / ctx.dt).round() as u64,
         };
         let np = ctx.p0.shape_generic().0;
         v.visit(Iv::<T, Np, F::Kernel>::new(&cfg, np)?)
