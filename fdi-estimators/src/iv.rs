@@ -511,7 +511,7 @@ where
                 });
             }
             self.projected += 1;
-            if self.lag > 0 && self.projected % self.lag == 0 {
+            if self.lag > 0 && self.projected.is_multiple_of(self.lag) {
                 // Snapshots: the one in use is at least `lag` samples old (module docs).
                 core::mem::swap(&mut self.gam_used, &mut self.gam_next);
                 self.gam_next.copy_from_slice(&self.gam);

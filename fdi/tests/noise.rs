@@ -145,6 +145,7 @@ fn cell(rows: &[fdi::noise_bias::BiasRow], est: &str, p: &str) -> fdi::noise_bia
 ///   the noise-free regressor, IV's noise-free limit is LS's (within 0.2 points) — below 1 % here;
 /// * a finite-sample part (the IV ratio bias, O(1/N)), which must not be distinguishable from
 ///   < 1 % at 95 %.
+///
 /// a0 and b0 meet the goal (< 1 %). a1 does not at this dt: its structural part alone is +0.77 %
 /// and the total +1.00 ± 0.21 % (2 000 runs); asserted below 2 %. The goal on all three is
 /// asserted at dt = 25 µs (next test). 100 runs per estimator, the same data for both.
