@@ -99,7 +99,8 @@ fn window_tests_have_their_nominal_size_on_white_residuals() {
         let mut tracker = DetectionTracker::new(monitor, None, 0, vec![Twin::None; 3]);
         let mut keeper = ResidualKeeper::new(5000, monitor, steps, 0);
         run(&mut det, &mut src, steps, &mut [&mut tracker, &mut keeper]).unwrap();
-        let diag = residual_diagnostics(&keeper, &fdi::report::diagnostics::Seen::plain(None), 1e-4);
+        let diag =
+            residual_diagnostics(&keeper, &fdi::report::diagnostics::Seen::plain(None), 1e-4);
         let d = diag.raw.as_ref().unwrap();
         assert_eq!(d.samples, (steps - monitor) as usize);
         flagged += !d.passed() as u64;
