@@ -98,21 +98,29 @@ fn bench<E: Estimator>(
     }
     g.bench_function(id, |b| {
         b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            let mut done = 0u64;
-            while done < iters {
-                let m = ((iters - done) as usize).min(BATCH);
+            batched(iters, |m| {
                 let mut e = est.clone();
                 let start = Instant::now();
                 for r in &regs[..m] {
                     let _ = black_box(e.update(black_box(r)));
                 }
-                total += start.elapsed();
-                done += m as u64;
-            }
-            total
+                start.elapsed()
+            })
         })
     });
+}
+
+/// `iters` timed updates in batches of at most [`BATCH`] (each replaying the inputs from a fresh
+/// state): the sum of `batch(m)`'s timings.
+fn batched(iters: u64, mut batch: impl FnMut(usize) -> Duration) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut done = 0u64;
+    while done < iters {
+        let m = ((iters - done) as usize).min(BATCH);
+        total += batch(m);
+        done += m as u64;
+    }
+    total
 }
 
 fn delta_cfg<T: Real, Np: Dim>(np: Np, update: UpdateForm) -> RlsConfig<T, Np>
@@ -209,10 +217,7 @@ fn reference<const N: usize>(g: &mut BenchmarkGroup<'_, WallTime>) {
     }
     g.bench_function(format!("reference/hand-rolled/f64/{N}"), |b| {
         b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            let mut done = 0u64;
-            while done < iters {
-                let m = ((iters - done) as usize).min(BATCH);
+            batched(iters, |m| {
                 let (mut p, mut th) = (p0, [0.0f64; N]);
                 let inv = 1.0 / lz;
                 let start = Instant::now();
@@ -243,10 +248,8 @@ fn reference<const N: usize>(g: &mut BenchmarkGroup<'_, WallTime>) {
                     }
                 }
                 black_box((&p, &th));
-                total += start.elapsed();
-                done += m as u64;
-            }
-            total
+                start.elapsed()
+            })
         })
     });
 }
@@ -285,21 +288,17 @@ fn lanes(g: &mut BenchmarkGroup<'_, WallTime>) {
         g.bench_function(format!("lanes/{WIDTH}/{form}/symmetric/f64/{N}"), |b| {
             b.iter_custom(|iters| {
                 // One iteration = one group update = WIDTH run-updates; report per run-update.
-                let mut total = Duration::ZERO;
-                let mut done = 0u64;
-                while done < iters {
-                    let m = ((iters - done) as usize).min(BATCH);
+                let total = batched(iters, |m| {
                     let mut e = est.clone();
                     // The instruction set the lanes engine picks at run time.
-                    total += fdi::lanes::with_widest_isa(|| {
+                    fdi::lanes::with_widest_isa(|| {
                         let start = Instant::now();
                         for (k, (phi, y)) in lane_in[..m].iter().enumerate() {
                             let _ = black_box(e.update(k as u64, black_box(phi), *y, all));
                         }
                         start.elapsed()
-                    });
-                    done += m as u64;
-                }
+                    })
+                });
                 total / WIDTH as u32
             })
         });

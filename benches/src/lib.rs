@@ -94,15 +94,7 @@ pub fn scenario(form: FormName, scalar: ScalarName) -> Experiment {
 /// The first `n` samples (Δv(k), y(k)) of the scenario's fault-free closed loop (run 0 of the
 /// `null` stream of its seed), simulated in f64.
 pub fn record(exp: &Experiment, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppError> {
-    let mut src = SimSource::new(exp, 0, RunKind::Null)?;
-    let mut u = Vec::with_capacity(n);
-    let mut y = Vec::with_capacity(n);
-    for k in 0..n as u64 {
-        let s = src.next(k)?;
-        u.push(s.u);
-        y.push(s.y);
-    }
-    Ok((u, y))
+    record_run(exp, 0, n).map(|r| (r.u, r.y))
 }
 
 /// The lock-step group of [`fdi::lanes::WIDTH`] runs of `exp` with the given bank, warmed up by

@@ -250,26 +250,17 @@ impl<Ss: StructureList, Es: EstimatorList> Cli<Ss, Es> {
                 quiet,
                 force,
                 engine,
-                bench_engines: true,
+                bench_engines,
                 ..
             } => {
-                let _ = (out, force, engine);
-                study::bench_engines(reg, &scenario, runs, seed, threads, &shard, quiet)
+                if bench_engines {
+                    study::bench_engines(reg, &scenario, runs, seed, threads, &shard, quiet)
+                } else {
+                    study::montecarlo(
+                        reg, &scenario, runs, seed, threads, &shard, &out, quiet, force, engine,
+                    )
+                }
             }
-            Command::Montecarlo {
-                scenario,
-                runs,
-                seed,
-                threads,
-                shard,
-                out,
-                quiet,
-                force,
-                engine,
-                ..
-            } => study::montecarlo(
-                reg, &scenario, runs, seed, threads, &shard, &out, quiet, force, engine,
-            ),
             Command::Merge {
                 dirs,
                 out,

@@ -127,6 +127,37 @@ fn recorded_failure(e: AppError, data: &Path) -> AppError {
     }
 }
 
+/// `--threads`: 1 ..= 64 per core (rayon would try to start every thread asked for).
+fn check_threads(threads: Option<usize>) -> Result<(), AppError> {
+    if let Some(t) = threads {
+        let max = 64 * std::thread::available_parallelism().map_or(1, |n| n.get());
+        if t == 0 || t > max {
+            return Err(AppError::Usage(format!(
+                "--threads {t}: give 1 ..= {max} worker threads (64 per core at most), or leave it out for one per core"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// A study's experiment: the scenario with the study defaults, resolved with `seed`.
+fn study_experiment(
+    reg: &Registry,
+    scenario: &Path,
+    seed: Option<u64>,
+) -> Result<Experiment, AppError> {
+    let mut sc = Scenario::load(scenario)?;
+    montecarlo::study_defaults(&mut sc);
+    Experiment::resolve(
+        reg,
+        &sc,
+        Overrides {
+            seed,
+            ..Overrides::default()
+        },
+    )
+}
+
 /// `fdi montecarlo`.
 #[allow(clippy::too_many_arguments)]
 pub fn montecarlo(
@@ -141,26 +172,9 @@ pub fn montecarlo(
     force: bool,
     engine: montecarlo::Engine,
 ) -> Result<(), AppError> {
-    if let Some(t) = threads {
-        // rayon would try to start every thread asked for.
-        let max = 64 * std::thread::available_parallelism().map_or(1, |n| n.get());
-        if t == 0 || t > max {
-            return Err(AppError::Usage(format!(
-                "--threads {t}: give 1 ..= {max} worker threads (64 per core at most), or leave it out for one per core"
-            )));
-        }
-    }
+    check_threads(threads)?;
     crate::output::preflight(out, force, &[scenario])?;
-    let mut sc = Scenario::load(scenario)?;
-    montecarlo::study_defaults(&mut sc);
-    let exp = Experiment::resolve(
-        reg,
-        &sc,
-        Overrides {
-            seed,
-            ..Overrides::default()
-        },
-    )?;
+    let exp = study_experiment(reg, scenario, seed)?;
     crate::budget::check_study(&exp, runs, crate::budget::sweep_points(&exp), force)?;
     let opts = StudyOptions {
         runs,
@@ -210,16 +224,8 @@ pub fn bench_engines(
     quiet: bool,
 ) -> Result<(), AppError> {
     const REPEATS: usize = 3;
-    let mut sc = Scenario::load(scenario)?;
-    montecarlo::study_defaults(&mut sc);
-    let exp = Experiment::resolve(
-        reg,
-        &sc,
-        Overrides {
-            seed,
-            ..Overrides::default()
-        },
-    )?;
+    check_threads(threads)?;
+    let exp = study_experiment(reg, scenario, seed)?;
     crate::budget::check_study(&exp, runs, crate::budget::sweep_points(&exp), false)?;
     let shard = parse_shard(shard)?;
     let engines = [montecarlo::Engine::Scalar, montecarlo::Engine::Lanes];
