@@ -156,7 +156,8 @@ fn benches(c: &mut Criterion) {
                 }) as _
             })
             .collect();
-        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), srcs);
+        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), srcs)
+            .expect("the reference scenario runs in lock-step");
         group.bench_function(format!("lanes/{w}/{}/f64/paper2", form_name(form)), |b| {
             b.iter_custom(&mut timed)
         });

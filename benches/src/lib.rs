@@ -101,36 +101,40 @@ pub fn record(exp: &Experiment, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppErr
 /// [`WARM`] samples of `srcs` (one per lane), and a closure timing `iters` batches of [`BATCH`]
 /// further samples: it returns the time **per run** (the group's time / WIDTH), so
 /// `pipeline_step/lanes/…` and `closed_loop_step/lanes/…` read as ns per run-sample next to the
-/// scalar ids. Panics (a bench setup failure) when the scenario has no lock-step form or a guard
-/// ends the lock-step.
+/// scalar ids. An error when the scenario has no lock-step form or the warm-up leaves lock-step;
+/// the timing closure panics if a later batch does (criterion's `iter_custom` cannot return one).
 pub fn lane_group(
     exp: &Experiment,
     bank: &[fdi::engine::BankEntry],
     mut srcs: Vec<Box<dyn Source>>,
-) -> impl FnMut(u64) -> std::time::Duration + use<> {
-    let mut group = exp
-        .factory
-        .make_group(bank)
-        .expect("the reference detector builds")
-        .expect("the reference scenario has a lock-step form");
+) -> Result<impl FnMut(u64) -> std::time::Duration + use<>, AppError> {
     let w = fdi::lanes::WIDTH;
-    assert_eq!(srcs.len(), w, "one source per lane");
+    if srcs.len() != w {
+        return Err(AppError::Internal(format!(
+            "a lock-step group takes {w} sources, got {}",
+            srcs.len()
+        )));
+    }
+    let mut group = exp.factory.make_group(bank)?.ok_or_else(|| {
+        AppError::Internal("the scenario's model choice has no lock-step form".into())
+    })?;
     let mut run = move |steps: u64| {
         let mut refs: Vec<&mut dyn Source> = srcs.iter_mut().map(|s| &mut **s as _).collect();
         let mut obs: Vec<Vec<&mut dyn fdi::detector::Observer>> =
             (0..w).map(|_| Vec::new()).collect();
-        group
-            .run(&mut refs, steps, &mut obs)
-            .unwrap_or_else(|f| panic!("the group left lock-step at {}: {}", f.k, f.reason));
+        group.run(&mut refs, steps, &mut obs)
     };
-    run(WARM);
-    move |iters| {
+    run(WARM).map_err(|f| {
+        AppError::Internal(format!("the group left lock-step at {}: {}", f.k, f.reason))
+    })?;
+    Ok(move |iters| {
         let start = std::time::Instant::now();
         for _ in 0..iters {
-            run(BATCH as u64);
+            run(BATCH as u64)
+                .unwrap_or_else(|f| panic!("the group left lock-step at {}: {}", f.k, f.reason));
         }
         start.elapsed() / w as u32
-    }
+    })
 }
 
 /// A cyclic replay of a precomputed record as a source: sample k is `k` for k < [`WARM`], then

@@ -79,6 +79,18 @@ fn finite(x: &[f64]) -> Vec<f64> {
     x.iter().copied().filter(|v| v.is_finite()).collect()
 }
 
+/// [`diagnose`] of `values` whose model took `fitted` parameters: the diagnostics, or why not.
+fn diagnosed(values: &[f64], fitted: usize) -> (Option<ResidualDiagnostics>, Option<String>) {
+    let cfg = DiagnosticsConfig {
+        fitted_params: fitted,
+        ..Default::default()
+    };
+    match diagnose(values, &cfg) {
+        Ok(d) => (Some(d), None),
+        Err(e) => (None, Some(e.to_string())),
+    }
+}
+
 /// What the bank's tests see, for [`residual_diagnostics`]: `[tests.whiten]`, `[tests.scale]` and
 /// which tests the scale applies to.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -98,7 +110,8 @@ impl Seen {
     pub fn of(exp: &Experiment) -> Seen {
         let (mut scaled, mut unscaled) = (Vec::new(), Vec::new());
         for (t, &sc) in exp.tests.iter().zip(&exp.scaled) {
-            if sc && exp.conditioning.scale.is_some() {
+            // `scaled` is all false without [tests.scale] (plugins::tests::Conditioning).
+            if sc {
                 scaled.push(t.name().to_string());
             } else {
                 unscaled.push(t.name().to_string());
@@ -131,16 +144,12 @@ pub fn residual_diagnostics(keeper: &ResidualKeeper, seen: &Seen, dt: f64) -> Di
         keeper.monitor_start as f64 * dt,
         (keeper.monitor_start + keeper.monitored.len() as u64) as f64 * dt,
     );
-    let (raw, raw_error) = match diagnose(&raw_values, &DiagnosticsConfig::default()) {
-        Ok(d) => (Some(d), None),
-        Err(e) => (None, Some(e.to_string())),
-    };
+    let (raw, raw_error) = diagnosed(&raw_values, 0);
     let skip = (keeper.reference_start - keeper.from) as usize;
-    let mut series = keeper.reference.clone();
-    series.extend_from_slice(&keeper.monitored);
-    let (mut whitening, mut whitened, mut whitened_error) = (None, None, None);
     // The residual the scale sees (whitened first when on), over [from, end), NaN kept.
-    let mut base = series.clone();
+    let mut base = keeper.reference.clone();
+    base.extend_from_slice(&keeper.monitored);
+    let (mut whitening, mut whitened, mut whitened_error) = (None, None, None);
     let mut fitted = 0;
     if let Some(max_order) = whiten {
         let ref_values = finite(keeper.reference.get(skip..).unwrap_or(&[]));
@@ -157,22 +166,18 @@ pub fn residual_diagnostics(keeper: &ResidualKeeper, seen: &Seen, dt: f64) -> Di
             let m = ref_values.iter().sum::<f64>() / ref_values.len().max(1) as f64;
             ArFit::identity(if m.is_finite() { m } else { 0.0 })
         });
-        base = applied.whiten(&series);
-        let w = finite(&base[keeper.reference.len()..]);
+        base = applied.whiten(&base);
         fitted = applied.order;
-        let cfg = DiagnosticsConfig {
-            fitted_params: fitted,
-            ..Default::default()
-        };
-        match diagnose(&w, &cfg) {
-            Ok(d) => whitened = Some(d),
-            Err(e) => whitened_error = Some(e.to_string()),
-        }
+        let (d, e) = diagnosed(&finite(&base[keeper.reference.len()..]), fitted);
+        whitened = d;
+        // A failed diagnosis says more than the fallback of a failed fit.
+        whitened_error = e.or(whitened_error);
         whitening = fit;
     }
     // The adaptive scale, repeated exactly as fdi_tests::Scaled runs it: started on the reference
     // window's values, then one EWMA step per monitored sample.
-    let (mut scaled, mut scaled_error) = (None, None);
+    let (mut scaled, mut scaled_error): (Option<ResidualDiagnostics>, Option<String>) =
+        (None, None);
     if let Some(cfg) = seen.scale.filter(|_| !seen.scaled.is_empty()) {
         let reference = finite(base.get(skip..keeper.reference.len()).unwrap_or(&[]));
         let mut scale = EwmaScale::from_reference(&reference, cfg.beta());
@@ -180,14 +185,7 @@ pub fn residual_diagnostics(keeper: &ResidualKeeper, seen: &Seen, dt: f64) -> Di
             .iter()
             .map(|&e| scale.next(e))
             .collect();
-        let dcfg = DiagnosticsConfig {
-            fitted_params: fitted,
-            ..Default::default()
-        };
-        match diagnose(&finite(&r), &dcfg) {
-            Ok(d) => scaled = Some(d),
-            Err(e) => scaled_error = Some(e.to_string()),
-        }
+        (scaled, scaled_error) = diagnosed(&finite(&r), fitted);
     }
     let what = if whiten.is_some() {
         "whitened residual"
@@ -502,6 +500,8 @@ mod tests {
                 .zip(&mine)
                 .all(|(a, b)| a.to_bits() == b.to_bits())
         );
+        // and the report's scaled diagnostics are those of the series Scaled really fed its test
+        assert_eq!(rep.scaled, diagnosed(tapped, 0).0);
         let j = serde_json::to_string(&rep).unwrap();
         assert_eq!(serde_json::from_str::<DiagnosticsReport>(&j).unwrap(), rep);
     }
