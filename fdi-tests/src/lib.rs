@@ -162,6 +162,7 @@ mod special;
 #[cfg(feature = "std")]
 pub mod whiten;
 pub mod window;
+mod window_lanes;
 
 pub use bank::{TestSpec, build_bank};
 pub use calibrate::{CalibrationTarget, Calibrator, QuantileSketch, SketchConfig};

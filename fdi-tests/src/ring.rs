@@ -13,7 +13,7 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
-use fdi_traits::Real;
+use fdi_traits::{Arith, Lanes, Real};
 
 #[derive(Clone, Debug)]
 pub(crate) struct WindowSums<T> {
@@ -26,28 +26,28 @@ pub(crate) struct WindowSums<T> {
     f2: T,
 }
 
-impl<T: Real> WindowSums<T> {
+impl<T: Arith> WindowSums<T> {
     /// Preallocates a window of `n ≥ 1` samples (the only allocation).
     pub(crate) fn new(n: usize) -> Self {
         debug_assert!(n >= 1);
         WindowSums {
-            buf: vec![T::zero(); n],
+            buf: vec![T::splat_lit(0.0); n],
             head: 0,
             filled: 0,
-            s1: T::zero(),
-            s2: T::zero(),
-            f1: T::zero(),
-            f2: T::zero(),
+            s1: T::splat_lit(0.0),
+            s2: T::splat_lit(0.0),
+            f1: T::splat_lit(0.0),
+            f2: T::splat_lit(0.0),
         }
     }
 
     pub(crate) fn clear(&mut self) {
         self.head = 0;
         self.filled = 0;
-        self.s1 = T::zero();
-        self.s2 = T::zero();
-        self.f1 = T::zero();
-        self.f2 = T::zero();
+        self.s1 = T::splat_lit(0.0);
+        self.s2 = T::splat_lit(0.0);
+        self.f1 = T::splat_lit(0.0);
+        self.f2 = T::splat_lit(0.0);
     }
 
     /// True once n samples have been pushed.
@@ -66,6 +66,20 @@ impl<T: Real> WindowSums<T> {
     #[inline(always)]
     pub(crate) fn sum_sq(&self) -> T {
         self.s2
+    }
+
+    /// Lane `l` of a lock-step window (`T` a [`Lanes`](fdi_traits::Lanes)) as a window of its own:
+    /// the same contents, position and sums, so pushing into it goes on exactly as lane `l` would.
+    pub(crate) fn lane(&self, l: usize) -> WindowSums<T::Elem> {
+        WindowSums {
+            buf: self.buf.iter().map(|x| x.lane(l)).collect(),
+            head: self.head,
+            filled: self.filled,
+            s1: self.s1.lane(l),
+            s2: self.s2.lane(l),
+            f1: self.f1.lane(l),
+            f2: self.f2.lane(l),
+        }
     }
 
     /// Pushes a sample; the oldest leaves once the window is full.
@@ -92,9 +106,37 @@ impl<T: Real> WindowSums<T> {
             self.head = 0;
             self.s1 = self.f1;
             self.s2 = self.f2;
-            self.f1 = T::zero();
-            self.f2 = T::zero();
+            self.f1 = T::splat_lit(0.0);
+            self.f2 = T::splat_lit(0.0);
         }
+    }
+}
+
+impl<T: Real> WindowSums<T> {
+    /// The lock-step window of `ws` (lane `l` = `ws[l]`; lanes past `ws.len()` repeat `ws[0]`), or
+    /// `None` if they are not at the same point (length, position, fill) or more than `W`.
+    pub(crate) fn from_lanes<const W: usize>(
+        ws: &[&WindowSums<T>],
+    ) -> Option<WindowSums<Lanes<T, W>>> {
+        let first = ws.first()?;
+        let same = |w: &&WindowSums<T>| {
+            w.buf.len() == first.buf.len() && w.head == first.head && w.filled == first.filled
+        };
+        if ws.len() > W || !ws.iter().all(same) {
+            return None;
+        }
+        let lanes = |f: &dyn Fn(&WindowSums<T>) -> T| {
+            Lanes(core::array::from_fn(|l| f(ws.get(l).unwrap_or(first))))
+        };
+        Some(WindowSums {
+            buf: (0..first.buf.len()).map(|i| lanes(&|w| w.buf[i])).collect(),
+            head: first.head,
+            filled: first.filled,
+            s1: lanes(&|w| w.s1),
+            s2: lanes(&|w| w.s2),
+            f1: lanes(&|w| w.f1),
+            f2: lanes(&|w| w.f2),
+        })
     }
 }
 

@@ -18,7 +18,10 @@
 //! worst-case time per update (no O(n) pass, no latency spike), so the error never exceeds that of
 //! ~2n roundings (tested over 10⁶ f32 samples with a large offset).
 
-use fdi_traits::{Bounds, Decision, FdiError, Observation, Real, ResidualTest};
+use alloc::boxed::Box;
+use core::any::Any;
+
+use fdi_traits::{Bounds, Decision, FdiError, LaneTest, Observation, Real, ResidualTest};
 
 use crate::common::{
     Mode, NanPolicy, Next, Reference, ResidualFront, ResidualInput, Scaling, Threshold,
@@ -52,6 +55,42 @@ pub(crate) fn resolve_bounds(
         Some(b) => Ok(b),
         None => nominal(),
     }
+}
+
+/// What the three window tests share — a front end, a window of standardised residuals and a
+/// statistic of the full window's sums Σx, Σx² — so that their scalar update ([`window_update`])
+/// and their lock-step form (`crate::window_lanes`) are one implementation.
+pub(crate) trait WindowStat<T: Real>: Clone + Send + 'static {
+    /// The front end and the window.
+    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>);
+    /// The window.
+    fn window(&self) -> &WindowSums<T>;
+    /// The decision of a full window with sums Σx = `s1`, Σx² = `s2`.
+    fn decide(&self, s1: T, s2: T) -> Decision;
+}
+
+/// One update of a window test: the front end, then [`window_tail`].
+#[inline(always)]
+pub(crate) fn window_update<T: Real, X: WindowStat<T>>(
+    t: &mut X,
+    obs: &Observation<'_, T>,
+) -> Decision {
+    match t.parts().0.next(obs) {
+        Next::Residual { r, .. } => window_tail(t, r),
+        Next::Return(d) => d,
+    }
+}
+
+/// Pushes the standardised residual `r` and decides (warm-up until the window is full).
+#[inline(always)]
+pub(crate) fn window_tail<T: Real, X: WindowStat<T>>(t: &mut X, r: T) -> Decision {
+    let win = t.parts().1;
+    win.push(r);
+    if !win.full() {
+        return Decision::Warmup;
+    }
+    let (s1, s2) = (win.sum(), win.sum_sq());
+    t.decide(s1, s2)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -178,20 +217,36 @@ impl<T: Real> ResidualTest<T> for ChiSquare<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.next(obs) {
-            Next::Residual { r, .. } => self.win.push(r),
-            Next::Return(d) => return d,
-        }
-        if !self.win.full() {
-            return Decision::Warmup;
-        }
-        let beta = self.win.sum_sq().to_f64().max(0.0);
-        Decision::classify(beta, self.bounds)
+        window_update(self, obs)
     }
 
     fn reset(&mut self) {
         self.front.reset();
         self.win.clear();
+    }
+
+    fn as_any(&self) -> Option<&dyn Any> {
+        Some(self)
+    }
+
+    fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
+        crate::window_lanes::lanes_of(self, others)
+    }
+}
+
+impl<T: Real> WindowStat<T> for ChiSquare<T> {
+    #[inline(always)]
+    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
+        (&mut self.front, &mut self.win)
+    }
+    #[inline(always)]
+    fn window(&self) -> &WindowSums<T> {
+        &self.win
+    }
+    #[inline(always)]
+    fn decide(&self, _s1: T, s2: T) -> Decision {
+        let beta = s2.to_f64().max(0.0);
+        Decision::classify(beta, self.bounds)
     }
 }
 
@@ -358,27 +413,43 @@ impl<T: Real> ResidualTest<T> for Fisher<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.next(obs) {
-            Next::Residual { r, .. } => self.win.push(r),
-            Next::Return(d) => return d,
-        }
-        if !self.win.full() {
-            return Decision::Warmup;
-        }
-        let s2 = self.win.sum_sq().to_f64();
-        let f = match self.cfg.form {
-            FisherForm::Centred => {
-                let s1 = self.win.sum().to_f64();
-                ((s2 - s1 * s1 * self.inv_n) * self.inv_n1).max(0.0)
-            }
-            FisherForm::MeanSquare => (s2 * self.inv_n).max(0.0),
-        };
-        Decision::classify(f, self.bounds)
+        window_update(self, obs)
     }
 
     fn reset(&mut self) {
         self.front.reset();
         self.win.clear();
+    }
+
+    fn as_any(&self) -> Option<&dyn Any> {
+        Some(self)
+    }
+
+    fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
+        crate::window_lanes::lanes_of(self, others)
+    }
+}
+
+impl<T: Real> WindowStat<T> for Fisher<T> {
+    #[inline(always)]
+    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
+        (&mut self.front, &mut self.win)
+    }
+    #[inline(always)]
+    fn window(&self) -> &WindowSums<T> {
+        &self.win
+    }
+    #[inline(always)]
+    fn decide(&self, s1: T, s2: T) -> Decision {
+        let s2 = s2.to_f64();
+        let f = match self.cfg.form {
+            FisherForm::Centred => {
+                let s1 = s1.to_f64();
+                ((s2 - s1 * s1 * self.inv_n) * self.inv_n1).max(0.0)
+            }
+            FisherForm::MeanSquare => (s2 * self.inv_n).max(0.0),
+        };
+        Decision::classify(f, self.bounds)
     }
 }
 
@@ -507,15 +578,36 @@ impl<T: Real> ResidualTest<T> for Student<T> {
 
     #[inline]
     fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        match self.front.next(obs) {
-            Next::Residual { r, .. } => self.win.push(r),
-            Next::Return(d) => return d,
-        }
-        if !self.win.full() {
-            return Decision::Warmup;
-        }
-        let s1 = self.win.sum().to_f64();
-        let s2 = self.win.sum_sq().to_f64();
+        window_update(self, obs)
+    }
+
+    fn reset(&mut self) {
+        self.front.reset();
+        self.win.clear();
+    }
+
+    fn as_any(&self) -> Option<&dyn Any> {
+        Some(self)
+    }
+
+    fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
+        crate::window_lanes::lanes_of(self, others)
+    }
+}
+
+impl<T: Real> WindowStat<T> for Student<T> {
+    #[inline(always)]
+    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
+        (&mut self.front, &mut self.win)
+    }
+    #[inline(always)]
+    fn window(&self) -> &WindowSums<T> {
+        &self.win
+    }
+    #[inline(always)]
+    fn decide(&self, s1: T, s2: T) -> Decision {
+        let s1 = s1.to_f64();
+        let s2 = s2.to_f64();
         let mean = s1 * self.inv_n;
         let var = ((s2 - s1 * mean) * self.inv_n1).max(0.0);
         let t = if var > 0.0 {
@@ -526,10 +618,5 @@ impl<T: Real> ResidualTest<T> for Student<T> {
             mean * f64::INFINITY
         };
         Decision::classify(t, self.bounds)
-    }
-
-    fn reset(&mut self) {
-        self.front.reset();
-        self.win.clear();
     }
 }

@@ -110,7 +110,7 @@ pub use fault::{FaultEvent, FaultKind, FaultSchedule, FaultShape};
 pub use form::{Delta, DirectForm, Form, OperatorForm, Shift};
 pub use plant::Plant;
 pub use real::Real;
-pub use residual_test::ResidualTest;
+pub use residual_test::{LaneTest, ResidualTest};
 pub use signal::{
     Bounds, Decision, GuardCounters, Innovation, NamedValues, Observation, Regression,
 };

@@ -61,3 +61,47 @@ impl Real for f64 {
         f64::EPSILON
     }
 }
+
+/// Writes the first `min(dst.len(), src.len())` values of `src` into `dst` as f64 values — the
+/// per-sample copy of short vectors (φ, θ̂, model parameters) into the f64 views observers read.
+///
+/// Lengths up to 8 take a copy of fixed length: a loop over slices of run-time length is turned
+/// into a call of libc's `memcpy` when `T` is f64, and for 3 or 4 values the call costs more than
+/// the copy (measured on the default Monte Carlo study: three such calls per run-sample were ≈ 9 %
+/// of the lock-step engine's time, docs/numerics.md). Longer vectors take the plain loop.
+///
+/// ```
+/// let mut out = [0.0; 3];
+/// fdi_traits::real::copy_to_f64(&mut out, &[1.5_f32, -2.0, 0.25, 9.0]);
+/// assert_eq!(out, [1.5, -2.0, 0.25]);
+/// let mut long = [0.0; 10];
+/// fdi_traits::real::copy_to_f64(&mut long[..9], &[3.0_f64; 12]);
+/// assert_eq!(long, [3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 0.0]);
+/// ```
+#[inline(always)]
+pub fn copy_to_f64<T: Real>(dst: &mut [f64], src: &[T]) {
+    #[inline(always)]
+    fn fixed<T: Real, const N: usize>(dst: &mut [f64], src: &[T]) {
+        if let (Some(d), Some(s)) = (dst.get_mut(..N), src.get(..N)) {
+            for i in 0..N {
+                d[i] = s[i].to_f64();
+            }
+        }
+    }
+    match dst.len().min(src.len()) {
+        0 => {}
+        1 => fixed::<T, 1>(dst, src),
+        2 => fixed::<T, 2>(dst, src),
+        3 => fixed::<T, 3>(dst, src),
+        4 => fixed::<T, 4>(dst, src),
+        5 => fixed::<T, 5>(dst, src),
+        6 => fixed::<T, 6>(dst, src),
+        7 => fixed::<T, 7>(dst, src),
+        8 => fixed::<T, 8>(dst, src),
+        _ => {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d = s.to_f64();
+            }
+        }
+    }
+}

@@ -99,9 +99,7 @@ pub trait ModelStructure {
     where
         DefaultAllocator: ParamAlloc<Self::Np>,
     {
-        for (o, t) in out.iter_mut().zip(theta.iter()) {
-            *o = t.to_f64();
-        }
+        crate::real::copy_to_f64(out, theta.as_slice());
     }
 
     /// Writes the physical parameters (in `info().physical_names` order) into `out` (SPEC 6).

@@ -51,12 +51,32 @@ pub(crate) struct Post<T: Real> {
     eps: f64,
     needs_cov: bool,
     y_scale: f64,
+    /// Tests whose decisions the lock-step lanes engine writes itself (bit i: test i, through
+    /// their [lock-step form](ResidualTest::lanes)); [`Post::finish`] does not update them.
+    lane_decided: u64,
 }
 
 impl<T: Real> Post<T> {
     /// Whether a test of the bank reads the covariance.
     pub(crate) fn needs_cov(&self) -> bool {
         self.needs_cov
+    }
+
+    /// The bank.
+    pub(crate) fn tests(&self) -> &[Box<dyn ResidualTest<T>>] {
+        &self.tests
+    }
+
+    /// Hands the tests of `mask` (bit i: test i) to the lanes engine, which from now on writes
+    /// their decisions with [`Post::set_decision`].
+    pub(crate) fn set_lane_decided(&mut self, mask: u64) {
+        self.lane_decided = mask;
+    }
+
+    /// Test `i`'s decision of the coming [`Post::finish`], computed by the lanes engine.
+    #[inline(always)]
+    pub(crate) fn set_decision(&mut self, i: usize, d: Decision) {
+        self.decisions[i] = d;
     }
 
     /// The tests' update with sample k's innovation and θ̂ (and P if a test needs it), then the
@@ -76,22 +96,25 @@ impl<T: Real> Post<T> {
     where
         DefaultAllocator: ParamAlloc<M::Np>,
     {
-        for (o, x) in self.phi64.iter_mut().zip(phi.iter()) {
-            *o = x.to_f64();
-        }
+        fdi_traits::real::copy_to_f64(&mut self.phi64, phi);
         self.eps = innov.error.to_f64() * self.y_scale;
         let obs = Observation {
             innovation: innov,
             theta: theta.as_slice(),
             covariance: cov.map(|c| c.as_slice()),
         };
-        for (t, d) in self.tests.iter_mut().zip(self.decisions.iter_mut()) {
-            *d = t.update(&obs);
+        for (i, (t, d)) in self
+            .tests
+            .iter_mut()
+            .zip(self.decisions.iter_mut())
+            .enumerate()
+        {
+            if self.lane_decided.checked_shr(i as u32).unwrap_or(0) & 1 == 0 {
+                *d = t.update(&obs);
+            }
         }
         model.model_parameters(theta, &mut self.model_params);
-        for (o, x) in self.theta64.iter_mut().zip(theta.iter()) {
-            *o = x.to_f64();
-        }
+        fdi_traits::real::copy_to_f64(&mut self.theta64, theta.as_slice());
         StepView {
             k,
             missing,
@@ -148,6 +171,7 @@ where
                 eps: f64::NAN,
                 needs_cov,
                 y_scale: scale[1],
+                lane_decided: 0,
             },
             model,
             state,

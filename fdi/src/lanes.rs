@@ -28,7 +28,8 @@ use nalgebra::{Const, SMatrix, SVector};
 use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderState, WithOffset};
 use fdi_estimators::{AnyModifier, Rls, RlsForm, RlsLanes};
 use fdi_traits::{
-    Delta, Form, GuardCounters, Innovation, Lanes, ModelStructure, PhysicalMap, Shift,
+    Decision, Delta, Form, GuardCounters, Innovation, LaneTest, Lanes, ModelStructure, Observation,
+    PhysicalMap, ResidualTest, Shift,
 };
 
 use crate::detector::{Detector, Observer, Source};
@@ -117,6 +118,9 @@ struct LaneGroup<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize
     rls: RlsLanes<f64, N, WIDTH>,
     model: SecondOrder<f64, F, O>,
     st: SecondOrderState<Lane>,
+    /// The bank's tests that have a lock-step form (bank index, the form over every lane); the
+    /// others run per lane in each detector's `Post`.
+    tests: Vec<(usize, Box<dyn LaneTest<f64>>)>,
     /// Samples run so far.
     k: u64,
 }
@@ -152,14 +156,46 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
         }
         let rls = RlsLanes::from_rls(dets[0].estimator())?;
         let model = dets[0].model().inner().clone();
+        let mut dets = dets;
+        let tests = lane_tests(&mut dets);
         Some(Box::new(LaneGroup {
             rls,
             model,
             st: SecondOrderState::<Lane>::zero(),
+            tests,
             k: 0,
             dets,
         }))
     }
+}
+
+/// The lock-step forms of the bank's tests ([`ResidualTest::lanes`] of lane 0's test with the other
+/// lanes' copies), each handed over by the lanes' `Post`s; tests without one stay there.
+fn lane_tests<M, E>(dets: &mut [Detector<M, E>]) -> Vec<(usize, Box<dyn LaneTest<f64>>)>
+where
+    M: ModelStructure<T = f64>,
+    E: fdi_traits::Estimator<T = f64, Np = M::Np>,
+    nalgebra::DefaultAllocator: fdi_traits::ParamAlloc<M::Np>,
+{
+    let Some((first, rest)) = dets.split_first_mut() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    let bank = first.lane_parts().2.tests();
+    for (i, t) in bank.iter().enumerate().take(64) {
+        let others: Vec<&dyn ResidualTest<f64>> = rest
+            .iter_mut()
+            .map(|d| &*d.lane_parts().2.tests()[i])
+            .collect();
+        if let Some(lt) = t.lanes(&others) {
+            out.push((i, lt));
+        }
+    }
+    let mask = out.iter().fold(0u64, |m, (i, _)| m | 1 << i);
+    for d in dets.iter_mut() {
+        d.lane_parts().2.set_lane_decided(mask);
+    }
+    out
 }
 
 impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetector
@@ -259,6 +295,42 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
             };
             let theta = self.rls.theta();
             let p = self.rls.p();
+            // Each lane's innovation, θ̂ and (if a test reads it) P; lanes past `used` repeat
+            // lane 0, so that a lock-step test's spare lanes stay in step with it.
+            let src = |l: usize| if l < used { l } else { 0 };
+            let innov: [Innovation<f64>; WIDTH] = core::array::from_fn(|l| {
+                let l = src(l);
+                if missing >> l & 1 != 0 {
+                    Innovation::missing(k)
+                } else {
+                    Innovation {
+                        k,
+                        error: e.0[l],
+                        scale: den.0[l],
+                    }
+                }
+            });
+            let th: [SVector<f64, N>; WIDTH] =
+                core::array::from_fn(|l| SVector::from_fn(|i, _| theta[i].0[src(l)]));
+            let cov: Option<[SMatrix<f64, N, N>; WIDTH]> = self.dets[0]
+                .lane_parts()
+                .2
+                .needs_cov()
+                .then(|| core::array::from_fn(|l| SMatrix::from_fn(|i, j| p[j][i].0[src(l)])));
+            if !self.tests.is_empty() {
+                let views: [Observation<'_, f64>; WIDTH] = core::array::from_fn(|l| Observation {
+                    innovation: innov[l],
+                    theta: th[l].as_slice(),
+                    covariance: cov.as_ref().map(|c| c[l].as_slice()),
+                });
+                let mut out = [Decision::Warmup; WIDTH];
+                for (i, t) in self.tests.iter_mut() {
+                    t.update(&views, &mut out);
+                    for (det, d) in self.dets.iter_mut().zip(&out).take(used) {
+                        det.lane_parts().2.set_decision(*i, *d);
+                    }
+                }
+            }
             for (l, (det, lane_obs)) in self.dets.iter_mut().zip(obs.iter_mut()).enumerate() {
                 if l >= used {
                     break;
@@ -268,21 +340,16 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
                 if is_missing {
                     *count += 1;
                 }
-                let innov = if is_missing {
-                    Innovation::missing(k)
-                } else {
-                    Innovation {
-                        k,
-                        error: e.0[l],
-                        scale: den.0[l],
-                    }
-                };
                 let phi_l: [f64; N] = core::array::from_fn(|i| phi[i].0[l]);
-                let th = SVector::<f64, N>::from_fn(|i, _| theta[i].0[l]);
-                let cov = post
-                    .needs_cov()
-                    .then(|| SMatrix::<f64, N, N>::from_fn(|i, j| p[j][i].0[l]));
-                let view = post.finish(m, k, is_missing, &phi_l, innov, &th, cov.as_ref());
+                let view = post.finish(
+                    m,
+                    k,
+                    is_missing,
+                    &phi_l,
+                    innov[l],
+                    &th[l],
+                    cov.as_ref().map(|c| &c[l]),
+                );
                 for o in lane_obs.iter_mut() {
                     if let Err(e) = o.on_step(&samples[l], &view) {
                         return fallback(k, format!("observer of lane {l}: {e}"));

@@ -242,8 +242,6 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for Full3<T, F, O> {
             *t = v.to_f64();
         }
         ScaleInfo::unscale(&self.scale, &mut th);
-        for (o, v) in out.iter_mut().zip(self.model_of(&th).iter()) {
-            *o = *v;
-        }
+        fdi_traits::real::copy_to_f64(out, &self.model_of(&th));
     }
 }

@@ -374,9 +374,7 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
             *t = v.to_f64();
         }
         ScaleInfo::unscale(&self.scale, &mut th);
-        let m = self.model_of(&th);
-        for (o, v) in out.iter_mut().zip(m.iter()) {
-            *o = *v;
-        }
+        let n = if O::ON { 4 } else { 3 };
+        fdi_traits::real::copy_to_f64(out, &self.model_of(&th)[..n]);
     }
 }
