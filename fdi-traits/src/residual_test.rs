@@ -112,7 +112,7 @@ pub trait ResidualTest<T: Real>: Send {
 /// assert!(!out[0].is_alarm() && out[1].is_alarm());
 /// ```
 pub trait LaneTest<T: Real>: Send {
-    /// One sample of every lane (module docs: the contract).
+    /// One sample of every lane (the contract is in the trait docs).
     fn update(&mut self, obs: &[Observation<'_, T>], out: &mut [Decision]);
 }
 

@@ -3,12 +3,13 @@
 //!
 //! What runs in lock-step is the structure and the estimator — the per-sample chain written once
 //! over [`fdi_traits::Arith`] ([`SecondOrder::regress_lanes`], [`RlsLanes`]), so lane `i` is bit
-//! for bit the scalar run `i`. Everything else stays the scalar code, per lane: the signal source
-//! (plant, excitation, noise, faults), the bank of residual tests and the observers that reduce a
-//! run to its row (each lane has its own scalar [`Detector`], whose post-processing `Post` the
-//! scalar step also calls). So a plant or residual test needs no lane kernel, and a structure or
-//! estimator without one simply is not grouped ([`group`] returns `None`: the study runs through
-//! the scalar engine).
+//! for bit the scalar run `i` — and the residual tests that have a lock-step form
+//! ([`ResidualTest::lanes`]: the window tests χ², Fisher, Student, one window of lane sums). The
+//! rest stays the scalar code, per lane: the signal source (plant, excitation, noise, faults), the
+//! tests without a lock-step form and the observers that reduce a run to its row (each lane has its
+//! own scalar [`Detector`], whose post-processing `Post` the scalar step also calls). So a plant or
+//! residual test needs no lane kernel, and a structure or estimator without one simply is not
+//! grouped ([`group`] returns `None`: the study runs through the scalar engine).
 //!
 //! Supported in lock-step: f64 detectors with the `paper2`/second-order structure
 //! ([`SecondOrder`], delta or shift form, with or without the offset regressor) and the `rls`

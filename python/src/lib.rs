@@ -602,7 +602,7 @@ fn montecarlo(
         threads,
         shard,
         progress: Progress::new(true),
-        engine: mc::Engine::Scalar,
+        engine: mc::Engine::default(),
     };
     let points = mc::points(&reg, &exp).map_err(|e| to_py(py, &e))?.len() as u64;
     let mine = (0..runs).filter(|i| i % shard.1 == shard.0).count() as u64;

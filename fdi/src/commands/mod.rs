@@ -534,10 +534,11 @@ pub enum Command {
         /// Also draw the power curve at the nominal thresholds (a second panel).
         #[arg(long)]
         nominal_panel: bool,
-        /// Engine: `scalar` (one run at a time) or `lanes` (groups of runs in lock-step where the
-        /// model choice has a lock-step form, docs/numerics.md); both give the same runs.csv and
-        /// summary.json except the summary's `engine` record.
-        #[arg(long, value_enum, default_value_t = crate::montecarlo::Engine::Scalar)]
+        /// Engine: `lanes` (default: groups of runs in lock-step where the model choice has a
+        /// lock-step form, the scalar engine for the rest, docs/numerics.md) or `scalar` (one run
+        /// at a time); both give the same runs.csv and summary.json except the summary's `engine`
+        /// record.
+        #[arg(long, value_enum, default_value_t = crate::montecarlo::Engine::Lanes)]
         engine: crate::montecarlo::Engine,
         /// Instead of a study: run the same study with the scalar and the lanes engine, three times
         /// each, interleaved, and print runs/s of each and whether their rows are identical

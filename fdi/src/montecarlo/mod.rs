@@ -66,10 +66,11 @@ pub struct StudyOptions {
 #[serde(rename_all = "snake_case")]
 pub enum Engine {
     /// One run at a time.
-    #[default]
     Scalar,
     /// Groups of [`crate::lanes::WIDTH`] runs in lock-step where the model choice has a lock-step
-    /// form ([`crate::lanes`]), the scalar engine for the rest; the same results.
+    /// form ([`crate::lanes`]), the scalar engine for the rest; the same results (the default: the
+    /// byte-identity tests of `fdi/tests/lanes.rs` prove it, and it is faster, docs/numerics.md).
+    #[default]
     Lanes,
 }
 
