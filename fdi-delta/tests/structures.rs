@@ -290,6 +290,144 @@ fdi_traits::for_each_real!(exact_delta_model_regressions, |T| {
     exact_regression::<T>()
 });
 
+/// The auxiliary model (`ModelStructure::auxiliary_regress`) with the true θ *is* the noise-free
+/// δ-model driven by u: on exact δ-model data (the independent `DeltaPlant` recursion) its output
+/// x̂(k) equals y(k) to rounding, for both structures, with and without the offset regressor and
+/// prefilter, in every form. A free-running simulation
+/// carries its rounding around the model's loop, so the tolerance is that of
+/// `exact_delta_model_regressions` times 4 (measured: 1e-14 in f64, 1.4e-6 in f32), and for the
+/// direct form times 4/(η·dt)^(n − 1) (its difference quotients lose 1/(η·dt) per derivative
+/// order, SPEC 9; measured 1.6e-13 for second_order and 5.2e-11 for full3 in f64).
+fn auxiliary_model_reproduces_the_delta_model<T: Real, F: fdi_traits::Form>() {
+    let dt = 1e-4;
+    let len = 6000;
+    let u = excitation(len, dt);
+    // The direct form's difference quotients lose a factor 1/(η·dt) per derivative order.
+    let direct = |order: i32| match F::KIND {
+        fdi_traits::OperatorForm::DirectForm => 4.0 * (300.0 * dt).powi(-(order - 1)),
+        _ => 1.0,
+    };
+    fn check<M: ModelStructure>(m: &M, u: &[f64], y: &[f64], theta: &[f64], what: &str, cond: f64)
+    where
+        DefaultAllocator: ParamAlloc<M::Np>,
+    {
+        let th = PVec::<M::T, M::Np>::from_iterator_generic(
+            m.n_params(),
+            nalgebra::U1,
+            theta.iter().map(|&v| M::T::lit(v)),
+        );
+        let mut sa = m.init_state();
+        let ymax = y.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        let mut worst: f64 = 0.0;
+        for (k, (&uk, &yk)) in u.iter().zip(y).enumerate() {
+            let a = m
+                .auxiliary_regress(&mut sa, k as u64, M::T::lit(uk), &th)
+                .unwrap();
+            worst = worst.max((a.y.to_f64() - yk).abs() / ymax);
+        }
+        let tol = tolerance::<M::T>(128.0 * cond, 1);
+        println!(
+            "{} {what}: max |x̂ − y| / max|y| = {worst:.2e} (tolerance {tol:.1e})",
+            M::T::NAME
+        );
+        assert!(worst <= tol, "{} {what}: {worst:e} > {tol:e}", M::T::NAME);
+    }
+    for off in [0.0, 0.2] {
+        let plant = DeltaPlant {
+            a: vec![60.0, 4e4],
+            b0: 3e4,
+            tm: Some(0.005),
+            d: off,
+            dt,
+        };
+        let y = plant.run(&u);
+        let cfg = SecondOrderConfig {
+            tm: Some(0.005),
+            ..Default::default()
+        };
+        let theta = [600.0 - 60.0, 9e4 - 4e4, 3e4, 3e4 * off];
+        if off == 0.0 {
+            let s = SecondOrder::<T, F>::new(cfg).unwrap();
+            check(
+                &s,
+                &u,
+                &y,
+                &theta[..3],
+                "second_order (prefilter)",
+                direct(2),
+            );
+        }
+        let s = SecondOrder::<T, F, WithOffset>::new(cfg).unwrap();
+        check(
+            &s,
+            &u,
+            &y,
+            &theta,
+            "second_order+offset (prefilter)",
+            direct(2),
+        );
+        let s = Mapped::new(SecondOrder::<T, F, WithOffset>::new(cfg).unwrap(), Toy).unwrap();
+        check(&s, &u, &y, &theta, "mapped second_order+offset", direct(2));
+    }
+    for off in [0.0, 0.1] {
+        let plant = DeltaPlant {
+            a: vec![500.0, 8e4, 3e6],
+            b0: 2e6,
+            tm: None,
+            d: off,
+            dt,
+        };
+        let y = plant.run(&u);
+        let theta = [900.0 - 500.0, 2.7e5 - 8e4, 2.7e7 - 3e6, 2e6, 2e6 * off];
+        if off == 0.0 {
+            let f = Full3::<T, F>::new(Full3Config::default()).unwrap();
+            check(&f, &u, &y, &theta[..4], "full3", direct(3));
+        }
+        let f = Full3::<T, F, WithOffset>::new(Full3Config::default()).unwrap();
+        check(&f, &u, &y, &theta, "full3+offset", direct(3));
+    }
+}
+
+fdi_traits::for_each_real!(auxiliary_model_delta_form, |T| {
+    auxiliary_model_reproduces_the_delta_model::<T, Delta>()
+});
+fdi_traits::for_each_real!(auxiliary_model_shift_form, |T| {
+    auxiliary_model_reproduces_the_delta_model::<T, Shift>()
+});
+
+/// The direct form in f64 (in f32 its difference quotients break at this dt: SPEC 9).
+#[test]
+fn auxiliary_model_direct_form_f64() {
+    auxiliary_model_reproduces_the_delta_model::<f64, DirectForm>()
+}
+
+/// The NaN policy of the auxiliary model: a non-finite input holds the state and returns a NaN
+/// target; a non-finite simulated output (an overflowing θ) likewise.
+#[test]
+fn auxiliary_model_nan_policy() {
+    let s = SecondOrder::<f64, Delta>::new(SecondOrderConfig::default()).unwrap();
+    let th = Vector3::new(1.0, 2.0, 3.0);
+    let mut st = s.init_state();
+    for k in 0..5 {
+        s.auxiliary_regress(&mut st, k, 1.0, &th).unwrap();
+    }
+    let before = st;
+    let r = s.auxiliary_regress(&mut st, 5, f64::NAN, &th).unwrap();
+    assert!(r.y.is_nan() && st == before);
+    let huge = Vector3::new(f64::INFINITY, 1.0, 1.0);
+    let r = s.auxiliary_regress(&mut st, 6, 1.0, &huge).unwrap();
+    assert!(r.y.is_nan() && st == before);
+    let f = Full3::<f32, Shift>::new(Full3Config::default()).unwrap();
+    let mut st = f.init_state();
+    f.auxiliary_regress(&mut st, 0, 1.0, &Vector4::new(1.0, 1.0, 1.0, 1.0))
+        .unwrap();
+    let before = st;
+    let r = f
+        .auxiliary_regress(&mut st, 1, f32::INFINITY, &Vector4::new(1.0, 1.0, 1.0, 1.0))
+        .unwrap();
+    assert!(r.y.is_nan() && st == before);
+}
+
 /// ZOH data of a continuous second-order plant b0/(s² + a1 s + a0) (exact discretisation, f64):
 /// the structure B(δ) = b0 lacks the ZOH sampling zero, so batch LS has an O(dt) structural bias
 /// (SPEC 1): the bias halves with dt.

@@ -96,4 +96,44 @@ pub trait Estimator: Clone + Send {
         let _ = w;
         self.update(reg)
     }
+    /// Whether this estimator takes its instruments from an **auxiliary model** (the structure's
+    /// [`ModelStructure::auxiliary_regress`](crate::ModelStructure::auxiliary_regress): the model
+    /// θ̂ simulated from the input alone). Default: no. A detector whose estimator returns true
+    /// keeps a second filter state of the structure for the auxiliary model and, per sample k:
+    /// * if [`Estimator::auxiliary_theta`] is `None`, copies the measured filter state (data up to
+    ///   k − 1) into the auxiliary one — the (re)start — and calls [`Estimator::update`];
+    /// * otherwise runs the auxiliary model one sample with that θ (`aux`: ζ(k) = φ_x(k) in
+    ///   `aux.phi`, the simulated output x̂(k) in `aux.y`) and calls
+    ///   [`Estimator::update_with_instruments`] with the measured regression and `aux`.
+    ///
+    /// A structure without the auxiliary form makes such a detector fail with
+    /// [`FdiError::Unsupported`].
+    fn uses_auxiliary_model(&self) -> bool {
+        false
+    }
+    /// The θ the auxiliary model simulates sample k with, read before the update at k (e.g. a
+    /// snapshot of θ̂ refreshed every few samples), or `None`: do not run the auxiliary model at
+    /// this sample but restart it from the measured output's filter state (during a least-squares
+    /// warm-up, or after the estimator found the simulation diverged). Default: `None`.
+    fn auxiliary_theta(&self) -> Option<&PVec<Self::T, Self::Np>>
+    where
+        DefaultAllocator: ParamAlloc<Self::Np>,
+    {
+        None
+    }
+    /// One update with the regression of sample k and the auxiliary model's sample k (`aux.phi`:
+    /// the instruments ζ(k), `aux.y`: the simulated output x̂(k), which the estimator may check
+    /// for divergence; it then asks for a restart through [`Estimator::auxiliary_theta`]).
+    /// Default: `update(reg)`, ignoring `aux`.
+    fn update_with_instruments(
+        &mut self,
+        reg: &Regression<Self::T, Self::Np>,
+        aux: &Regression<Self::T, Self::Np>,
+    ) -> Result<Innovation<Self::T>, FdiError>
+    where
+        DefaultAllocator: ParamAlloc<Self::Np>,
+    {
+        let _ = aux;
+        self.update(reg)
+    }
 }

@@ -220,6 +220,9 @@ pub struct GuardCounters {
     pub covariance_resets: u64,
     /// Times a trace or eigenvalue bound clipped P.
     pub bound_activations: u64,
+    /// Restarts of an auxiliary model (instrumental variables) whose simulated output diverged.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub auxiliary_restarts: u64,
     /// Fixed-point saturations of the detector chain (`fixed` feature; always 0 for f32/f64). An
     /// estimator leaves it 0; the runner fills it from the thread's counter.
     #[cfg_attr(feature = "serde", serde(default))]

@@ -86,6 +86,108 @@ pub trait ModelStructure {
     where
         DefaultAllocator: ParamAlloc<Self::Np>;
 
+    /// One sample of the **auxiliary model** of instrumental-variable estimators (the noise-free
+    /// output of the model θ driven by the input alone): builds φ_x(k) from the auxiliary filter
+    /// state `st` (data up to k − 1), computes the simulated output x̂(k) = φ_x(k)ᵀθ, then advances
+    /// `st` with (u(k), x̂(k)) exactly as [`ModelStructure::regress`] advances the measured state
+    /// with (u(k), y(k)). Returns `Regression { k, phi: φ_x(k), y: x̂(k) }`; φ_x(k) is the
+    /// instrument ζ(k) of an auxiliary-model IV (`Estimator::update_with_instruments`).
+    ///
+    /// **Only a structure whose target is the raw measured output may implement it**: the method
+    /// is correct when y(k) = φ(k)ᵀθ + e(k) holds with φ(k) built from states holding data up to
+    /// k − 1 only (then the recursion above *is* the simulation of the model θ: x̂ satisfies the
+    /// model's difference equation driven by u). A structure whose target is a filtered output, or
+    /// whose φ(k) reads y(k), has no such form.
+    ///
+    /// NaN policy: if u(k) or x̂(k) is not finite, `st` is not advanced and the returned target is
+    /// NaN (the caller restarts the auxiliary state).
+    ///
+    /// Default: [`FdiError::Unsupported`] naming the structure, so an auxiliary-model estimator on
+    /// a structure that did not opt in fails with a typed error, never silently.
+    ///
+    /// ```
+    /// use fdi_traits::{FdiError, ModelStructure, PVec, Regression, StructureInfo};
+    /// use nalgebra::{Const, Vector1, Vector2};
+    /// // First-order ARX y(k) = a·y(k−1) + b·u(k−1) + e(k): φ(k) = [y(k−1), u(k−1)] from the
+    /// // state (data up to k − 1), target the raw y(k).
+    /// struct Arx1 { info: StructureInfo }
+    /// impl ModelStructure for Arx1 {
+    ///     type T = f64;
+    ///     type Np = Const<2>;
+    ///     type State = [f64; 2];
+    ///     fn info(&self) -> &StructureInfo { &self.info }
+    ///     fn n_params(&self) -> Const<2> { Const }
+    ///     fn init_state(&self) -> [f64; 2] { [0.0; 2] }
+    ///     fn regress(&self, st: &mut [f64; 2], k: u64, u: f64, y: f64) -> Regression<f64, Const<2>> {
+    ///         let phi = Vector2::new(st[0], st[1]);
+    ///         if u.is_finite() && y.is_finite() { *st = [y, u]; }
+    ///         Regression { k, phi, y: if u.is_finite() { y } else { f64::NAN } }
+    ///     }
+    ///     fn auxiliary_regress(&self, st: &mut [f64; 2], k: u64, u: f64, theta: &Vector2<f64>)
+    ///         -> Result<Regression<f64, Const<2>>, FdiError> {
+    ///         // the same φ, from the auxiliary state; x̂ = φᵀθ; advance with (u, x̂)
+    ///         let phi = Vector2::new(st[0], st[1]);
+    ///         let x = phi.dot(theta);
+    ///         if !(u.is_finite() && x.is_finite()) {
+    ///             return Ok(Regression { k, phi, y: f64::NAN });
+    ///         }
+    ///         *st = [x, u];
+    ///         Ok(Regression { k, phi, y: x })
+    ///     }
+    /// }
+    /// let info = StructureInfo { name: "arx1", theta_names: &["a", "b"], model_names: &["a", "b"],
+    ///                            physical_names: &[], warmup: 1 };
+    /// let s = Arx1 { info: info.clone() };
+    /// let theta = Vector2::new(0.5, 2.0);
+    /// let mut st = s.init_state();
+    /// let x: Vec<f64> = (0..4)
+    ///     .map(|k| s.auxiliary_regress(&mut st, k, 1.0, &theta).map(|r| r.y))
+    ///     .collect::<Result<_, _>>()?;
+    /// assert_eq!(x, [0.0, 2.0, 3.0, 3.5]); // the step response of 2/(z − 0.5)
+    ///
+    /// // A structure that does not implement it: a typed error naming it.
+    /// struct Plain { info: StructureInfo }
+    /// impl ModelStructure for Plain {
+    ///     type T = f64;
+    ///     type Np = Const<1>;
+    ///     type State = ();
+    ///     fn info(&self) -> &StructureInfo { &self.info }
+    ///     fn n_params(&self) -> Const<1> { Const }
+    ///     fn init_state(&self) {}
+    ///     fn regress(&self, _: &mut (), k: u64, u: f64, y: f64) -> Regression<f64, Const<1>> {
+    ///         Regression { k, phi: Vector1::new(u), y }
+    ///     }
+    /// }
+    /// let p = Plain { info: StructureInfo { name: "plain", theta_names: &["g"], model_names: &["g"],
+    ///                                     ..info } };
+    /// match p.auxiliary_regress(&mut (), 0, 1.0, &Vector1::new(1.0)) {
+    ///     Err(FdiError::Unsupported { what: "auxiliary model", reason }) => {
+    ///         assert!(reason.contains("`plain`"))
+    ///     }
+    ///     other => panic!("{other:?}"),
+    /// }
+    /// # Ok::<(), FdiError>(())
+    /// ```
+    fn auxiliary_regress(
+        &self,
+        st: &mut Self::State,
+        k: u64,
+        u: Self::T,
+        theta: &PVec<Self::T, Self::Np>,
+    ) -> Result<Regression<Self::T, Self::Np>, FdiError>
+    where
+        DefaultAllocator: ParamAlloc<Self::Np>,
+    {
+        let _ = (st, k, u, theta);
+        Err(FdiError::Unsupported {
+            what: "auxiliary model",
+            reason: alloc::format!(
+                "structure `{}` has no auxiliary-model form (instruments from a simulated model need a structure whose target is the raw output); use instruments from the excitation or another structure",
+                self.info().name
+            ),
+        })
+    }
+
     /// Typical magnitudes `[u_s, y_s]` of the samples in scaled coordinates: the ADC boundary (the
     /// runner) divides u(k) and y(k) by them before the cast to `T`, and the target and residual are
     /// then in units of y_s (fixed point: fdi-delta's `Scaled`). Default `[1, 1]` (physical units).

@@ -141,6 +141,34 @@ impl<T: Real, F: Form, O: Offset> Full3<T, F, O> {
         self.e
     }
 
+    /// φ(k) from the states (data up to k − 1; SPEC 3.4 step 3).
+    #[inline(always)]
+    fn phi_of(&self, st: &Full3State<T>) -> PVec<T, O::Np4>
+    where
+        DefaultAllocator: ParamAlloc<O::Np4>,
+    {
+        let xy = self.svf.output(&st.y);
+        let mut phi = PVec::<T, O::Np4>::zeros();
+        phi[0] = xy[0];
+        phi[1] = xy[1];
+        phi[2] = xy[2];
+        phi[3] = self.svf.filtered(&st.u);
+        if O::ON {
+            phi[4] = self.svf.filtered(&st.off);
+        }
+        phi
+    }
+
+    /// Advances the filters with the finite sample (u(k), y(k)) (SPEC 3.4 step 5).
+    #[inline(always)]
+    fn advance(&self, st: &mut Full3State<T>, u: T, y: T) {
+        self.svf.step(&mut st.y, y);
+        self.svf.step(&mut st.u, u);
+        if O::ON {
+            self.svf.step(&mut st.off, T::one());
+        }
+    }
+
     fn model_of(&self, th: &[f64; 5]) -> [f64; 5] {
         let off = if O::ON { th[4] } else { 0.0 };
         [
@@ -204,15 +232,7 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for Full3<T, F, O> {
     where
         DefaultAllocator: ParamAlloc<O::Np4>,
     {
-        let xy = self.svf.output(&st.y);
-        let mut phi = PVec::<T, O::Np4>::zeros();
-        phi[0] = xy[0];
-        phi[1] = xy[1];
-        phi[2] = xy[2];
-        phi[3] = self.svf.filtered(&st.u);
-        if O::ON {
-            phi[4] = self.svf.filtered(&st.off);
-        }
+        let phi = self.phi_of(st);
         // NaN policy: a non-finite sample never enters a filter state (see SecondOrder).
         if !(u.is_finite() && y.is_finite()) {
             return Regression {
@@ -221,12 +241,36 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for Full3<T, F, O> {
                 y: T::lit(f64::NAN),
             };
         }
-        self.svf.step(&mut st.y, y);
-        self.svf.step(&mut st.u, u);
-        if O::ON {
-            self.svf.step(&mut st.off, T::one());
-        }
+        self.advance(st, u, y);
         Regression { k, phi, y }
+    }
+
+    /// The auxiliary model (trait docs): the target is the raw y(k) and φ(k) holds data up to
+    /// k − 1 (y = δ³y_f + e2·δ²y_f + e1·δy_f + e0·y_f), so x̂(k) = φ_x(k)ᵀθ from the auxiliary state
+    /// is the model θ's output driven by u (offset included). The same φ and advance as
+    /// [`ModelStructure::regress`]; no allocation.
+    #[inline]
+    fn auxiliary_regress(
+        &self,
+        st: &mut Full3State<T>,
+        k: u64,
+        u: T,
+        theta: &PVec<T, O::Np4>,
+    ) -> Result<Regression<T, O::Np4>, FdiError>
+    where
+        DefaultAllocator: ParamAlloc<O::Np4>,
+    {
+        let phi = self.phi_of(st);
+        let x = phi.dot(theta);
+        if !(u.is_finite() && x.is_finite()) {
+            return Ok(Regression {
+                k,
+                phi,
+                y: T::lit(f64::NAN),
+            });
+        }
+        self.advance(st, u, x);
+        Ok(Regression { k, phi, y: x })
     }
 
     fn sample_scale(&self) -> [f64; 2] {

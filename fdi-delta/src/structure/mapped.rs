@@ -145,6 +145,20 @@ impl<S: ModelStructure, P: PhysicalMap> ModelStructure for Mapped<S, P> {
         self.inner.regress(st, k, u, y)
     }
 
+    #[inline]
+    fn auxiliary_regress(
+        &self,
+        st: &mut S::State,
+        k: u64,
+        u: S::T,
+        theta: &PVec<S::T, S::Np>,
+    ) -> Result<Regression<S::T, S::Np>, FdiError>
+    where
+        DefaultAllocator: ParamAlloc<S::Np>,
+    {
+        self.inner.auxiliary_regress(st, k, u, theta)
+    }
+
     fn sample_scale(&self) -> [f64; 2] {
         self.inner.sample_scale()
     }

@@ -234,15 +234,7 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
         u: S,
         y: S,
     ) -> ([S; 4], Mask) {
-        // (3) φ(k) from states holding data up to k − 1
-        let xy = self.svf.output(&st.y);
-        let zero = S::splat_lit(0.0);
-        let off = if O::ON {
-            self.svf.filtered(&st.off)
-        } else {
-            zero
-        };
-        let phi = [xy[0], xy[1], self.svf.filtered(&st.u), off];
+        let phi = self.phi_of(st);
         let ok = u.finite_mask() & y.finite_mask();
         if ok == 0 {
             return (phi, ok);
@@ -255,6 +247,19 @@ impl<T: Real, F: Form, O: Offset> SecondOrder<T, F, O> {
             st.keep_where(ok, &old);
         }
         (phi, ok)
+    }
+
+    /// (3) φ(k) from states holding data up to k − 1: [δy_f, y_f, u_p,f, offset_f] (the offset
+    /// entry 0 without the offset regressor).
+    #[inline(always)]
+    fn phi_of<S: Arith<Elem = T>>(&self, st: &SecondOrderState<S>) -> [S; 4] {
+        let xy = self.svf.output(&st.y);
+        let off = if O::ON {
+            self.svf.filtered(&st.off)
+        } else {
+            S::splat_lit(0.0)
+        };
+        [xy[0], xy[1], self.svf.filtered(&st.u), off]
     }
 
     /// (5) advance: y filter with y(k), input SVF with u_p(k), then the prefilter with u(k).
@@ -359,6 +364,41 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
         // filters hold and the target is NaN, so the estimator refuses sample k by name.
         let y = if ok == 0 { T::lit(f64::NAN) } else { y };
         Regression { k, phi, y }
+    }
+
+    /// The auxiliary model (trait docs): the target of this structure is the raw y(k) and φ(k)
+    /// holds data up to k − 1 (y = δ²y_f + e1·δy_f + e0·y_f at every sample, in every form), so
+    /// x̂(k) = φ_x(k)ᵀθ with φ_x from the auxiliary state is the model θ's output driven by u
+    /// (with the offset regressor: its filtered 1 included). The same φ and advance as
+    /// [`ModelStructure::regress`]; no allocation.
+    #[inline]
+    fn auxiliary_regress(
+        &self,
+        st: &mut SecondOrderState<T>,
+        k: u64,
+        u: T,
+        theta: &PVec<T, O::Np3>,
+    ) -> Result<Regression<T, O::Np3>, FdiError>
+    where
+        DefaultAllocator: ParamAlloc<O::Np3>,
+    {
+        let r = self.phi_of(st);
+        let mut phi = PVec::<T, O::Np3>::zeros();
+        let mut x = T::zero();
+        for ((p, v), t) in phi.iter_mut().zip(r).zip(theta.iter()) {
+            *p = v;
+            x += v * *t;
+        }
+        if !(u.is_finite() && x.is_finite()) {
+            // NaN policy: a non-finite value never enters a filter state.
+            return Ok(Regression {
+                k,
+                phi,
+                y: T::lit(f64::NAN),
+            });
+        }
+        self.advance(st, u, x);
+        Ok(Regression { k, phi, y: x })
     }
 
     fn sample_scale(&self) -> [f64; 2] {
