@@ -1,5 +1,6 @@
 //! Recursive instrumental variables with instruments from the known excitation (two-stage,
-//! closed-loop IV), and the shared "IV-RLS" kernel of [`crate::Els`] and [`Iv`].
+//! closed-loop IV) or from an auxiliary model (IVSVF, open loop), and the shared "IV-RLS" kernel
+//! of [`crate::Els`] and [`Iv`].
 //!
 //! # Why
 //! With measurement noise on y, the regressor φ(k) of a state-variable-filter structure holds
@@ -31,6 +32,42 @@
 //! split-sample remedy of econometrics — and then more filters help instead of hurting. The
 //! consistency condition is the usual one: E[z(k) e(k)] = 0 (w independent of the noise) and
 //! E[ζ φᵀ] non-singular (w excites the closed loop persistently, of order ≥ n).
+//!
+//! **Warm-up.** Both sources start with `warmup` least-squares updates (ζ = φ); at the first
+//! instrumental update P ← [`WARMUP_DISCOUNT`]·P, once, so the warm-up's biased information
+//! weighs little.
+//!
+//! # Instruments from an auxiliary model ([`InstrumentSource::Auxiliary`])
+//! When no excitation is known, the instruments can come from the model itself: fdi's SVF
+//! structures regress the raw measured y(k) = φ(k)ᵀθ + e(k) with φ(k) built from filter states
+//! holding data up to k − 1, so the noise-free output of the model θ̂ driven by u is
+//! x̂(k) = φ_x(k)ᵀθ̂ with φ_x the same regressor built from a second filter state driven by
+//! (u, x̂) (`ModelStructure::auxiliary_regress`; the detector keeps that state). The instrument is
+//! ζ(k) = φ_x(k): the structure's regressor with the noise replaced by the simulation — IV with
+//! the structure's fixed SVF prefilter E(δ) (Young and Garnier's IVSVF, SRIVC with a *fixed*
+//! prefilter; SRIVC's iterated prefilter 1/Â(δ) is not done, so the estimate is consistent but
+//! not of minimum variance). Per sample k (the detector protocol of
+//! [`Estimator::uses_auxiliary_model`]):
+//! 1. during the least-squares warm-up ([`Estimator::auxiliary_theta`] = `None`) the detector
+//!    copies the measured filter state into the auxiliary one; at its end the auxiliary model
+//!    starts from that state with the warm-up's θ̂;
+//! 2. afterwards it simulates with a snapshot of θ̂ taken every `instrument_lag` = L samples and
+//!    used from the next snapshot on (L … 2L samples old; L = 0: θ̂(k − 1)), so ζ(k) does not
+//!    depend on the recent noise e(k) is correlated with;
+//! 3. the IV update with ζ(k) (the kernel below).
+//!
+//! Consistency needs u independent of the noise: **open loop**. In closed loop u carries fed-back
+//! noise, the simulated x̂ inherits it, and ζ is correlated with e — there the excitation's
+//! instruments are the consistent choice.
+//!
+//! **Divergence guard** (scale-free, bounded): the simulated sample is refused when x̂(k) or φ_x(k)
+//! is not finite or |x̂(k)| > [`AUX_BOUND`]·RMS(y), RMS(y) the root of a running mean square of the
+//! measured target (cumulative mean over the first [`AUX_MEMORY`] samples, then exponentially
+//! weighted with that memory). Then sample k is a least-squares update (ζ = φ), counted in
+//! `GuardCounters::auxiliary_restarts`, and `auxiliary_theta` returns `None` for the next
+//! sample, at which the detector restarts the auxiliary state from the measured one (a
+//! least-squares update again). Nothing non-finite reaches θ̂, P or a filter state (the structure
+//! holds its auxiliary state on a non-finite x̂).
 //!
 //! # The kernel (delta form c = T, w = Γ, f = 1/(1 − λT); shift form c = 1, w = f⁻¹ = λz)
 //! ```text
@@ -279,13 +316,51 @@ pub struct IvConfig {
     pub pz0: f64,
     /// Updates with ζ = φ (plain RLS) before the instruments are used.
     pub warmup: u64,
-    /// Instrument lag L in samples (0: none): ζ(k) uses a snapshot of Γ̂ that is L … 2L samples
-    /// old (taken every L samples), so the instruments do not depend on the recent noise the
-    /// equation error e(k) is correlated with (module docs). Needs `warmup` ≥ 2L.
+    /// Instrument lag L in samples (0: none): ζ(k) uses a snapshot of Γ̂ (excitation) or of the
+    /// auxiliary model's θ̂ (auxiliary) that is L … 2L samples old (taken every L samples), so the
+    /// instruments do not depend on the recent noise the equation error e(k) is correlated with
+    /// (module docs). Needs `warmup` ≥ 2L.
     pub instrument_lag: u64,
+    /// Where the instruments come from ([`InstrumentSource`]; default: the excitation).
+    pub instruments: InstrumentSource,
 }
 
-/// Recursive instrumental variables, instruments from the known excitation (module docs).
+/// Where [`Iv`] takes its instruments from (module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum InstrumentSource {
+    /// Filters of the known excitation w(k), projected on φ (two-stage IV): consistent in closed
+    /// loop. Needs the excitation ([`Estimator::uses_excitation`]).
+    #[default]
+    Excitation,
+    /// The regressor of an auxiliary model — the structure's own model with a lagged θ̂,
+    /// simulated from the input alone (`ModelStructure::auxiliary_regress`; IV with the
+    /// structure's fixed SVF prefilter). Needs no excitation; consistent in open loop only.
+    Auxiliary,
+}
+
+/// Bound of the auxiliary model's divergence guard: a simulated output with
+/// |x̂(k)| > `AUX_BOUND`·RMS(y) restarts the auxiliary model (module docs).
+pub const AUX_BOUND: f64 = 100.0;
+
+/// Memory, in samples, of the running mean square of y the divergence guard compares with (a
+/// cumulative mean for the first `AUX_MEMORY` samples, then exponentially weighted).
+pub const AUX_MEMORY: u64 = 65_536;
+
+/// What one update uses as instruments.
+enum Instr<'a, T: Real, Np: Dim>
+where
+    DefaultAllocator: ParamAlloc<Np>,
+{
+    /// ζ = φ (least squares).
+    None,
+    /// The excitation w(k).
+    Excitation(T),
+    /// The auxiliary model's sample k (φ_x, x̂).
+    Auxiliary(&'a Regression<T, Np>),
+}
+
+/// Recursive instrumental variables, instruments from the known excitation or from an auxiliary
+/// model (module docs).
 #[derive(Clone, Debug)]
 pub struct Iv<T: Real, Np: Dim, F: RlsForm>
 where
@@ -314,6 +389,19 @@ where
     fz: T,
     warmup: u64,
     updates: u64,
+    /// The instruments' phase has begun (the warm-up's P discount is applied once).
+    iv_started: bool,
+    source: InstrumentSource,
+    /// Auxiliary model: the θ̂ snapshot it simulates with, and the next one (module docs).
+    aux_used: PVec<T, Np>,
+    aux_next: PVec<T, Np>,
+    /// Auxiliary-model samples taken in the instruments' phase (for the snapshots).
+    aux_samples: u64,
+    /// A divergence was found: the detector restarts the auxiliary model at the next sample.
+    aux_restart: bool,
+    /// Running mean square of the finite targets y and how many went into it.
+    ms_y: T,
+    n_y: u64,
     counters: GuardCounters,
     _form: PhantomData<F>,
 }
@@ -375,6 +463,12 @@ where
                 ),
             ));
         }
+        if cfg.instruments == InstrumentSource::Auxiliary && cfg.warmup == 0 {
+            return Err(FdiError::invalid(
+                "warmup",
+                "the auxiliary model first simulates with the warm-up's least-squares estimate: needs warmup ≥ 1 sample with instruments = auxiliary",
+            ));
+        }
         let nz = cfg.filters;
         let mut pz = vec![T::zero(); nz * nz];
         for i in 0..nz {
@@ -397,6 +491,14 @@ where
             fz: T::lit(1.0 / (1.0 - cfg.lambda * cfg.dt)),
             warmup: cfg.warmup,
             updates: 0,
+            iv_started: false,
+            source: cfg.instruments,
+            aux_used: PVec::<T, Np>::zeros_generic(np, nalgebra::U1),
+            aux_next: PVec::<T, Np>::zeros_generic(np, nalgebra::U1),
+            aux_samples: 0,
+            aux_restart: false,
+            ms_y: T::zero(),
+            n_y: 0,
             counters: GuardCounters::default(),
             kernel,
             _form: PhantomData,
@@ -413,41 +515,96 @@ where
         self.kernel.sym_block(n, self.cov.as_mut_slice());
     }
 
-    /// Stage 2 of the instruments, then the projection's update and the bank's advance.
-    fn step(&mut self, reg: &Regression<T, Np>, w: Option<T>) -> Result<Innovation<T>, FdiError> {
+    /// Whether the auxiliary model's sample `a` has diverged (module docs): a non-finite entry, or
+    /// |x̂| > [`AUX_BOUND`]·RMS(y).
+    fn diverged(&self, a: &Regression<T, Np>) -> bool {
+        let bound = T::lit(AUX_BOUND * AUX_BOUND) * self.ms_y;
+        !(a.y.is_finite() && a.phi.iter().all(|x| x.is_finite())) || a.y * a.y > bound
+    }
+
+    /// One update: the instruments of `instr` (module docs), the kernel, then the excitation's
+    /// projection and bank, or the auxiliary model's snapshots.
+    fn step(
+        &mut self,
+        reg: &Regression<T, Np>,
+        instr: Instr<'_, T, Np>,
+    ) -> Result<Innovation<T>, FdiError> {
         let n = self.kernel.n;
         let nz = self.bank.len();
         for (o, x) in self.phi.iter_mut().zip(reg.phi.iter()) {
             *o = *x;
         }
-        let use_iv = w.is_some() && self.updates >= self.warmup;
-        if use_iv && self.warmup > 0 && self.updates == self.warmup {
-            // The warm-up's least-squares information is biased: discount it (module docs).
-            self.kernel.scale_covariance(T::lit(WARMUP_DISCOUNT));
+        if !(reg.y.is_finite() && self.phi.iter().all(|x| x.is_finite())) {
+            self.counters.rejected_non_finite += 1;
+            return Err(FdiError::NonFinite {
+                what: "regression (φ, y)",
+                step: reg.k,
+            });
         }
-        if use_iv {
-            // Lagged instruments use the snapshot of Γ̂ taken `lag`…2·`lag` samples ago.
-            let gam = if self.lag > 0 {
-                &self.gam_used
-            } else {
-                &self.gam
-            };
-            for j in 0..n {
-                let col = &gam[j * nz..(j + 1) * nz];
-                self.zeta[j] = col
-                    .iter()
-                    .zip(self.bank.outputs())
-                    .fold(T::zero(), |a, (g, z)| a + *g * *z);
-            }
-        } else {
-            self.zeta.copy_from_slice(&self.phi);
-        }
+        let w = match instr {
+            Instr::Excitation(w) => Some(w),
+            _ => None,
+        };
         if w.is_some_and(|w| !w.is_finite()) {
             self.counters.rejected_non_finite += 1;
             return Err(FdiError::NonFinite {
                 what: "excitation w",
                 step: reg.k,
             });
+        }
+        let aux = match instr {
+            Instr::Auxiliary(a) => Some(a),
+            _ => None,
+        };
+        if self.source == InstrumentSource::Auxiliary {
+            // The divergence guard's scale: a running mean square of the measured target.
+            self.n_y = (self.n_y + 1).min(AUX_MEMORY);
+            self.ms_y += (reg.y * reg.y - self.ms_y) / T::lit(self.n_y as f64);
+        }
+        let in_iv = self.updates >= self.warmup;
+        let mut use_iv = in_iv && (w.is_some() || aux.is_some());
+        if let Some(a) = aux.filter(|_| use_iv)
+            && self.diverged(a)
+        {
+            // Restart the auxiliary model (the detector copies the measured filter state at the
+            // next sample); this sample is a least-squares update.
+            self.counters.auxiliary_restarts += 1;
+            self.aux_restart = true;
+            use_iv = false;
+        }
+        if matches!(instr, Instr::None) {
+            // The detector restarted the auxiliary model at this sample (or there is none).
+            self.aux_restart = false;
+        }
+        if use_iv && !self.iv_started {
+            self.iv_started = true;
+            if self.warmup > 0 {
+                // The warm-up's least-squares information is biased: discount it (module docs).
+                self.kernel.scale_covariance(T::lit(WARMUP_DISCOUNT));
+            }
+        }
+        match aux {
+            Some(a) if use_iv => {
+                for (z, x) in self.zeta.iter_mut().zip(a.phi.iter()) {
+                    *z = *x;
+                }
+            }
+            _ if use_iv => {
+                // Lagged instruments use the snapshot of Γ̂ taken `lag`…2·`lag` samples ago.
+                let gam = if self.lag > 0 {
+                    &self.gam_used
+                } else {
+                    &self.gam
+                };
+                for j in 0..n {
+                    let col = &gam[j * nz..(j + 1) * nz];
+                    self.zeta[j] = col
+                        .iter()
+                        .zip(self.bank.outputs())
+                        .fold(T::zero(), |a, (g, z)| a + *g * *z);
+                }
+            }
+            _ => self.zeta.copy_from_slice(&self.phi),
         }
         let (eps, den) = match self.kernel.update(reg.k, &self.phi, &self.zeta, reg.y) {
             Ok((eps, den)) if !den.is_finite() => {
@@ -459,6 +616,11 @@ where
                 self.updates += 1;
                 self.counters.updates += 1;
                 self.publish();
+                if self.source == InstrumentSource::Auxiliary && self.updates == self.warmup {
+                    // End of the warm-up: the auxiliary model starts from its estimate.
+                    self.aux_used.copy_from(&self.theta);
+                    self.aux_next.copy_from(&self.theta);
+                }
                 x
             }
             Err(e) => {
@@ -468,6 +630,14 @@ where
                 return Err(e);
             }
         };
+        if aux.is_some() && in_iv {
+            self.aux_samples += 1;
+            if self.lag > 0 && self.aux_samples.is_multiple_of(self.lag) {
+                // Snapshots: the θ̂ in use is `lag`…2·`lag` samples old (module docs).
+                core::mem::swap(&mut self.aux_used, &mut self.aux_next);
+                self.aux_next.copy_from(&self.theta);
+            }
+        }
         if let Some(w) = w {
             let z = self.bank.outputs();
             // Projection: Γ̂ ← Γ̂ + g_z (φ − Γ̂ᵀz)ᵀ, g_z = P_z z/(1 + zᵀP_z z), P_z ← f(P_z − g_z zᵀP_z).
@@ -534,9 +704,10 @@ where
     type T = T;
     type Np = Np;
 
-    /// Without an excitation: the RLS update (ζ = φ).
+    /// Without instruments: the RLS update (ζ = φ); with auxiliary instruments also the sample
+    /// at which the detector restarted the auxiliary model.
     fn update(&mut self, reg: &Regression<T, Np>) -> Result<Innovation<T>, FdiError> {
-        self.step(reg, None)
+        self.step(reg, Instr::None)
     }
 
     fn theta(&self) -> &PVec<T, Np> {
@@ -563,6 +734,13 @@ where
             self.pz[i * nz + i] = self.pz0;
         }
         self.updates = 0;
+        self.iv_started = false;
+        self.aux_used.fill(T::zero());
+        self.aux_next.fill(T::zero());
+        self.aux_samples = 0;
+        self.aux_restart = false;
+        self.ms_y = T::zero();
+        self.n_y = 0;
         self.counters = GuardCounters::default();
         self.publish();
     }
@@ -572,14 +750,48 @@ where
     }
 
     fn uses_excitation(&self) -> bool {
-        true
+        self.source == InstrumentSource::Excitation
     }
 
+    /// With auxiliary instruments: `update(reg)` (w is not used).
     fn update_with_excitation(
         &mut self,
         reg: &Regression<T, Np>,
         w: T,
     ) -> Result<Innovation<T>, FdiError> {
-        self.step(reg, Some(w))
+        match self.source {
+            InstrumentSource::Excitation => self.step(reg, Instr::Excitation(w)),
+            InstrumentSource::Auxiliary => self.step(reg, Instr::None),
+        }
+    }
+
+    fn uses_auxiliary_model(&self) -> bool {
+        self.source == InstrumentSource::Auxiliary
+    }
+
+    /// After the warm-up and unless a restart is pending: the snapshot of θ̂ that is `lag`…2·`lag`
+    /// samples old (θ̂ itself with lag 0; the warm-up's estimate for the first 2·`lag` samples).
+    fn auxiliary_theta(&self) -> Option<&PVec<T, Np>> {
+        let ready = self.source == InstrumentSource::Auxiliary
+            && self.warmup > 0
+            && self.updates >= self.warmup
+            && !self.aux_restart;
+        ready.then_some(if self.lag > 0 {
+            &self.aux_used
+        } else {
+            &self.theta
+        })
+    }
+
+    /// With excitation instruments: `update(reg)` (`aux` is not used).
+    fn update_with_instruments(
+        &mut self,
+        reg: &Regression<T, Np>,
+        aux: &Regression<T, Np>,
+    ) -> Result<Innovation<T>, FdiError> {
+        match self.source {
+            InstrumentSource::Auxiliary => self.step(reg, Instr::Auxiliary(aux)),
+            InstrumentSource::Excitation => self.step(reg, Instr::None),
+        }
     }
 }

@@ -137,7 +137,7 @@ pub use config::{PdPolicy, RlsConfig, UpdateForm, scaled_p0};
 pub use els::{Els, ElsConfig, MAX_NOISE_ORDER};
 pub use equivalence::{ShiftEquivalent, shift_equivalent};
 pub use form::{RlsForm, form_name};
-pub use iv::{InstrumentBank, Iv, IvConfig, MAX_FILTERS};
+pub use iv::{AUX_BOUND, AUX_MEMORY, InstrumentBank, InstrumentSource, Iv, IvConfig, MAX_FILTERS};
 pub use lanes::{LaneFallback, RlsLanes};
 pub use modifier::{
     Activity, Chain, CovarianceModifier, Gain, LaneModifier, ModifyCtx, NoModification, Scaling,

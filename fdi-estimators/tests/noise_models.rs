@@ -33,6 +33,7 @@ fn iv_cfg(n: usize, lambda: f64) -> IvConfig {
         pz0: 1e4,
         warmup: 0,
         instrument_lag: 0,
+        instruments: InstrumentSource::Excitation,
     }
 }
 
@@ -56,6 +57,18 @@ for_each_real!(conformance, |T| {
     check_all(
         || Iv::<T, Dyn, Shift>::new(&iv_cfg(4, 5.0), Dyn(4)).unwrap(),
         tolerance::<T>(4000.0, 4),
+    );
+    // Auxiliary instruments: `update` alone is the least-squares path of the same kernel.
+    check_all(
+        || {
+            let cfg = IvConfig {
+                instruments: InstrumentSource::Auxiliary,
+                warmup: 10,
+                ..iv_cfg(3, 5.0)
+            };
+            Iv::<T, Const<3>, Delta>::new(&cfg, Const::<3>).unwrap()
+        },
+        tol,
     );
     // ELS on noise-free data: the residuals are ~0, the noise regressors carry nothing.
     check_all(

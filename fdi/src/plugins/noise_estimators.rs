@@ -236,6 +236,7 @@ impl EstimatorPlugin for IvEstimator {
             pz0: c.pz0,
             warmup: (c.warmup / ctx.dt).round() as u64,
             instrument_lag: (c.instrument_lag / ctx.dt).round() as u64,
+            instruments: c.instruments.into(),
         };
         let np = ctx.p0.shape_generic().0;
         v.visit(Iv::<T, Np, F::Kernel>::new(&cfg, np)?)
