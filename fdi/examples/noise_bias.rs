@@ -2,7 +2,8 @@
 //! `cargo run --release -p fdi --example noise_bias [runs] [duration_s]` (defaults 20 runs, 3 s).
 //! Prints the markdown table and writes `out/noise_bias.json` (the rows). Environment:
 //! `NOISE_BIAS_STDS` (σ list, m), `NOISE_BIAS_ESTIMATORS`, `NOISE_BIAS_DT` (s), `NOISE_BIAS_AR`
-//! (the AR(1) coefficient per sample) and `NOISE_BIAS_EXTRA` (estimator tables, TOML).
+//! (the AR(1) coefficient per sample), `NOISE_BIAS_EXTRA` (estimator tables, TOML) and
+//! `NOISE_BIAS_SETUP` (other scenario tables, TOML, e.g. `[plant]\nkind = "dc_motor"`).
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -16,6 +17,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(extra) = std::env::var("NOISE_BIAS_EXTRA") {
         // e.g. NOISE_BIAS_EXTRA=$'[estimator.iv]\nfilters = 6\n' (appended to every scenario)
         study.extra = extra.replace("\\n", "\n");
+    }
+    if let Ok(setup) = std::env::var("NOISE_BIAS_SETUP") {
+        study.setup = setup.replace("\\n", "\n");
     }
     if let Ok(stds) = std::env::var("NOISE_BIAS_STDS") {
         study.stds = stds

@@ -37,6 +37,11 @@ where
     /// [u_s, y_s] of the structure's coordinates (the ADC divides by them).
     scale: [f64; 2],
     uses_excitation: bool,
+    /// The auxiliary model's filter state, when the estimator
+    /// [uses one](Estimator::uses_auxiliary_model).
+    aux: Option<M::State>,
+    /// The structure has no auxiliary form but the estimator needs one: returned by every step.
+    aux_error: Option<FdiError>,
 }
 
 /// What follows the estimator update in a sample — the bank of residual tests and the f64 views
@@ -137,6 +142,17 @@ where
         let n_model = model.info().model_names.len();
         let needs_cov = tests.iter().any(|t| t.needs_covariance());
         let uses_excitation = est.uses_excitation();
+        // An auxiliary-model estimator needs the structure's auxiliary form: probed once here on a
+        // scratch state, so a structure without it fails at the first sample with its typed error.
+        let (aux, aux_error) = if est.uses_auxiliary_model() && !uses_excitation {
+            let mut probe = model.init_state();
+            match model.auxiliary_regress(&mut probe, 0, M::T::lit(0.0), est.theta()) {
+                Ok(_) => (Some(model.init_state()), None),
+                Err(e) => (None, Some(e)),
+            }
+        } else {
+            (None, None)
+        };
         let n = est.theta().len();
         Detector {
             post: Post {
@@ -155,6 +171,8 @@ where
             missing: 0,
             scale,
             uses_excitation,
+            aux,
+            aux_error,
         }
     }
 
@@ -240,6 +258,14 @@ where
     /// [`Detector::step`] with the excitation w(k) of the sample (NaN: unknown). Only an estimator
     /// that [uses the excitation](Estimator::uses_excitation) reads it (through
     /// [`Estimator::update_with_excitation`]); for it an unknown w is an error naming the sample.
+    ///
+    /// An estimator that [uses an auxiliary model](Estimator::uses_auxiliary_model) gets it here:
+    /// when [`Estimator::auxiliary_theta`] is `None` the auxiliary filter state restarts from the
+    /// measured one (data up to k − 1) and the update is [`Estimator::update`]; otherwise the
+    /// structure's [`auxiliary_regress`](ModelStructure::auxiliary_regress) simulates sample k
+    /// with that θ and the update is [`Estimator::update_with_instruments`]. A missing sample
+    /// holds the auxiliary state too. A structure without the auxiliary form: its
+    /// [`FdiError::Unsupported`] at the first sample.
     pub fn step_excited(
         &mut self,
         k: u64,
@@ -247,6 +273,9 @@ where
         y: f64,
         w: f64,
     ) -> Result<StepView<'_>, FdiError> {
+        if let Some(e) = &self.aux_error {
+            return Err(e.clone());
+        }
         let missing = !(u.is_finite() && y.is_finite());
         if missing {
             self.missing += 1;
@@ -256,6 +285,13 @@ where
         // coordinates divide by the typical magnitudes first (in f64), then `lit` rounds to nearest
         // — for fixed point a checked cast that saturates and counts an overflow out of range.
         let (uu, yy) = adc::<M::T>(self.scale, u, y);
+        if let Some(aux) = &mut self.aux
+            && !missing
+            && self.est.auxiliary_theta().is_none()
+        {
+            // (Re)start of the auxiliary model from the measured filter state (up to k − 1).
+            aux.clone_from(&self.state);
+        }
         let reg = self.model.regress(&mut self.state, k, uu, yy);
         let innov = if missing {
             Innovation::missing(k)
@@ -270,6 +306,14 @@ where
             }
             self.est
                 .update_with_excitation(&reg, M::T::lit(w / self.scale[0]))?
+        } else if let Some(aux) = &mut self.aux {
+            match self.est.auxiliary_theta() {
+                Some(th) => {
+                    let sim = self.model.auxiliary_regress(aux, k, uu, th)?;
+                    self.est.update_with_instruments(&reg, &sim)?
+                }
+                None => self.est.update(&reg)?,
+            }
         } else {
             self.est.update(&reg)?
         };
@@ -296,9 +340,10 @@ where
         (&self.model, self.scale, &mut self.post, &mut self.missing)
     }
 
-    /// True when the estimator reads the excitation (no lock-step form).
-    pub(crate) fn uses_excitation(&self) -> bool {
-        self.uses_excitation
+    /// True when the estimator reads more than (u, y) — the excitation, or an auxiliary model the
+    /// detector simulates for it — so the detector has no lock-step form.
+    pub(crate) fn needs_scalar_engine(&self) -> bool {
+        self.uses_excitation || self.aux.is_some() || self.aux_error.is_some()
     }
 }
 

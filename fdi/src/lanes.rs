@@ -147,7 +147,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
             .into_iter()
             .map(|d| d.downcast().ok().map(|b| *b))
             .collect::<Option<_>>()?;
-        if dets[0].uses_excitation() {
+        if dets[0].needs_scalar_engine() {
             return None;
         }
         let rls = RlsLanes::from_rls(dets[0].estimator())?;

@@ -41,6 +41,9 @@ pub struct BiasStudy {
     /// Settings of the estimators' tables, as TOML (`[estimator.iv]\nfilters = 6`): each table's
     /// lines go into that estimator's scenario.
     pub extra: String,
+    /// Other scenario tables, as TOML (e.g. `[plant]\nkind = "dc_motor"` with its
+    /// `[structure.second_order]` and `[excitation]`); empty: the closed-loop MLV.
+    pub setup: String,
 }
 
 impl Default for BiasStudy {
@@ -54,6 +57,7 @@ impl Default for BiasStudy {
             seed: 1,
             estimators: vec!["rls".into(), "els".into(), "iv".into()],
             extra: String::new(),
+            setup: String::new(),
         }
     }
 }
@@ -78,6 +82,9 @@ pub struct BiasRow {
     /// Updates the estimator skipped or bounded, summed over the runs (`bound_activations`; for
     /// `iv`: samples where the recursion's denominator fell below Γ/2).
     pub skipped: u64,
+    /// Restarts of the auxiliary model of `iv` with `instruments = "auxiliary"` (its simulated
+    /// output diverged), summed over the runs (`auxiliary_restarts`).
+    pub restarts: u64,
 }
 
 /// The model parameters at the last sample.
@@ -108,8 +115,12 @@ pub fn scenario(study: &BiasStudy, estimator: &str, std: f64) -> Result<Scenario
     };
     let text = format!(
         "[run]\ndt = {:e}\nduration = {:e}\nseed = {}\n[fault]\n[tests]\ncalibrate = false\nenabled = []\n\
-         [noise]\nstd = {std:e}\nar = {:e}\n[estimator]\nkind = \"{estimator}\"\n{forgetting}",
-        study.dt, study.duration, study.seed, study.ar
+         [noise]\nstd = {std:e}\nar = {:e}\n{}\n[estimator]\nkind = \"{estimator}\"\n{forgetting}",
+        study.dt,
+        study.duration,
+        study.seed,
+        study.ar,
+        study.setup.trim()
     );
     Scenario::from_toml(&text, "noise-bias study")
 }
@@ -127,13 +138,14 @@ pub fn run(reg: &Registry, study: &BiasStudy) -> Result<Vec<BiasRow>, AppError> 
                 .map(|(before, _)| before)
                 .ok_or_else(|| AppError::Internal("the study's plant has no true model".into()))?;
             let mut rel: Vec<Vec<f64>> = vec![Vec::new(); truth.len()];
-            let mut skipped = 0;
+            let (mut skipped, mut restarts) = (0, 0);
             for i in 0..study.runs {
                 let mut det = exp.factory.make(&[])?;
                 let mut src = SimSource::new(&exp, i, RunKind::Null)?;
                 let mut last = Last::default();
                 det.run(&mut src, exp.steps, &mut [&mut last])?;
                 skipped += det.counters().bound_activations;
+                restarts += det.counters().auxiliary_restarts;
                 for (j, t) in truth.iter().enumerate() {
                     rel[j].push(last.0[j] / t - 1.0);
                 }
@@ -152,6 +164,7 @@ pub fn run(reg: &Registry, study: &BiasStudy) -> Result<Vec<BiasRow>, AppError> 
                     ci95: 1.96 * (var / n).sqrt(),
                     runs: study.runs,
                     skipped,
+                    restarts,
                 });
             }
         }
@@ -175,11 +188,11 @@ pub fn markdown(rows: &[BiasRow]) -> String {
     for p in &params {
         out.push_str(&format!(" {p} bias (%) |"));
     }
-    out.push_str(" skipped updates |\n|---|---|");
+    out.push_str(" skipped updates | auxiliary restarts |\n|---|---|");
     for _ in &params {
         out.push_str("---|");
     }
-    out.push_str("---|\n");
+    out.push_str("---|---|\n");
     let mut i = 0;
     while i < rows.len() {
         let r = &rows[i];
@@ -194,7 +207,7 @@ pub fn markdown(rows: &[BiasRow]) -> String {
             ));
             j += 1;
         }
-        out.push_str(&format!(" {} |\n", r.skipped));
+        out.push_str(&format!(" {} | {} |\n", r.skipped, r.restarts));
         i = j;
     }
     out

@@ -275,3 +275,194 @@ fn iv_refuses_data_without_an_excitation() {
     let err = det.run(&mut rec, 100, &mut []).unwrap_err().to_string();
     assert!(err.contains("excitation"), "{err}");
 }
+
+/// The open-loop DC motor (`dc_motor`, stable) for the auxiliary-model IV: dt = 1 ms, 60 s runs,
+/// PRBS ±1 V with 50 ms chips, `second_order` with η = 10 1/s (about the plant's bandwidth;
+/// poles 2 and 10 1/s) and y_s = 0.1 rad/s.
+const DC_MOTOR: &str = "[plant]\nkind = \"dc_motor\"\n[structure.second_order]\neta = 10.0\ny_scale = 0.1\n[excitation]\nchip_period = 0.05\n";
+
+const AUXILIARY: &str = "[estimator.iv]\ninstruments = \"auxiliary\"\n";
+
+/// The auxiliary instruments with a warm-up and an instrument lag of several of the DC motor's
+/// time constants (0.1 and 0.5 s): 2 s and 0.5 s (the defaults, 0.3 s and 20 ms, are the MLV's;
+/// on this slow plant they leave a few runs with an unconverged start — heavy-tailed estimates,
+/// docs/numerics.md).
+const AUXILIARY_DC: &str =
+    "[estimator.iv]\ninstruments = \"auxiliary\"\nwarmup = 2.0\ninstrument_lag = 0.5\n";
+
+fn dc_motor_study(std: f64, runs: u64) -> fdi::noise_bias::BiasStudy {
+    fdi::noise_bias::BiasStudy {
+        dt: 1e-3,
+        duration: 60.0,
+        stds: vec![std],
+        runs,
+        estimators: vec!["rls".into(), "iv".into()],
+        extra: AUXILIARY_DC.into(),
+        setup: DC_MOTOR.into(),
+        ..Default::default()
+    }
+}
+
+/// Open loop, AR(1) (ρ = 0.8) speed noise σ = 0.01 rad/s (the speed's RMS is ≈ 0.07 rad/s):
+/// least squares is biased by ≈ −21 % on a1 and −16 % on b0; instrumental variables from the
+/// auxiliary model (no excitation used) are consistent in open loop, so what is left is the
+/// structural O(dt) bias of `second_order` (noise-free: a1 +0.27 %, asserted < 0.5 %) and the
+/// finite-sample spread. The goal "IV < 1 % where LS > 10 %": LS biased by more than 10 % beyond
+/// its interval on a1 and b0; aux-IV below 1 % on every parameter, and its 95 % interval inside
+/// ±1.5 % (measured: −0.15 ± 0.47, −0.01 ± 0.60, −0.16 ± 0.58 %). 100 runs of 60 s.
+#[test]
+fn auxiliary_iv_removes_the_least_squares_bias_in_open_loop() {
+    let rows = bias_rows(&dc_motor_study(0.01, 100));
+    print!("{}", fdi::noise_bias::markdown(&rows));
+    let clean = bias_rows(&dc_motor_study(0.0, 1));
+    for p in ["a1", "b0"] {
+        let ls = cell(&rows, "rls", p);
+        assert!(ls.bias + ls.ci95 < -0.10, "LS {p}: {ls:?}");
+    }
+    for p in ["a0", "a1", "b0"] {
+        let iv = cell(&rows, "iv", p);
+        assert!(iv.bias.abs() < 0.01, "aux-IV {p}: {iv:?}");
+        assert!(iv.bias.abs() + iv.ci95 < 0.015, "aux-IV {p}: {iv:?}");
+        let iv0 = cell(&clean, "iv", p);
+        assert!(iv0.bias.abs() < 0.005, "aux-IV {p} noise-free: {iv0:?}");
+    }
+}
+
+/// Closed loop (the MLV table's setup: σ = 6 µm AR(1) ρ = 0.8, dt = 50 µs, 3 s, 100 runs): the
+/// auxiliary model is the *open-loop* model driven by the applied input, and the MLV is open-loop
+/// unstable (a real pole near +100 1/s), so its simulation diverges and is restarted again and
+/// again; besides, in closed loop the input carries the fed-back noise, so even a stable
+/// auxiliary model would give instruments correlated with the equation error (inconsistent). The
+/// excitation IV is the consistent choice there. Measured and reported (docs/numerics.md);
+/// asserted: the auxiliary model is restarted, the auxiliary-model IV is off by more than 10 % on
+/// some parameter, the excitation IV by less than 2 % on every one.
+#[test]
+fn auxiliary_iv_in_closed_loop_is_not_the_consistent_choice() {
+    let study = |extra: &str| fdi::noise_bias::BiasStudy {
+        stds: vec![6e-6],
+        runs: 100,
+        estimators: vec!["iv".into()],
+        extra: extra.into(),
+        ..Default::default()
+    };
+    let aux = bias_rows(&study(AUXILIARY));
+    let exc = bias_rows(&study(""));
+    print!("auxiliary:\n{}", fdi::noise_bias::markdown(&aux));
+    print!("excitation:\n{}", fdi::noise_bias::markdown(&exc));
+    assert!(aux[0].restarts > 0, "{aux:?}");
+    assert!(aux.iter().any(|r| r.bias.abs() > 0.10), "{aux:?}");
+    assert!(exc.iter().all(|r| r.bias.abs() < 0.02), "{exc:?}");
+}
+
+/// `instruments` is validated: an unknown value names the key's line and the allowed values; the
+/// auxiliary instruments need a warm-up.
+#[test]
+fn iv_instruments_key_is_validated() {
+    let text = |iv: &str| {
+        format!(
+            "[run]\nduration = 1.2\n[fault]\n[tests]\ncalibrate = false\nenabled = []\n[estimator]\nkind = \"iv\"\n[estimator.iv]\n{iv}"
+        )
+    };
+    let e = Scenario::from_toml(&text("instruments = \"model\""), "e.toml")
+        .and_then(|sc| resolve(&sc).map(|_| ()));
+    match e {
+        Err(e @ AppError::Config { line: 10, .. }) => {
+            let m = e.to_string();
+            assert!(m.contains("excitation") && m.contains("auxiliary"), "{m}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let sc = Scenario::from_toml(
+        &text("instruments = \"auxiliary\"\nwarmup = 0.0\ninstrument_lag = 0.0"),
+        "e.toml",
+    )
+    .unwrap();
+    match resolve(&sc) {
+        Err(AppError::ConfigValue { key, .. }) => assert_eq!(key, "estimator.iv.warmup"),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// With auxiliary instruments `iv` needs no excitation: recorded data without a `w` column run,
+/// and the detector has no lock-step form (it keeps the auxiliary model's state).
+#[test]
+fn auxiliary_iv_runs_on_data_without_an_excitation() {
+    let sc = Scenario::from_toml(
+        &format!("[run]\nduration = 1.2\n[fault]\n[tests]\ncalibrate = false\nenabled = []\n[estimator]\nkind = \"iv\"\n{AUXILIARY}"),
+        "e.toml",
+    )
+    .unwrap();
+    let exp = resolve(&sc).unwrap();
+    let mut det = exp.factory.make(&[]).unwrap();
+    let n = 12_000;
+    let u: Vec<f64> = (0..n)
+        .map(|k| if (k / 40) % 3 == 0 { 1.0 } else { -0.5 })
+        .collect();
+    let mut rec = fdi::detector::Recorded {
+        dt: exp.dt,
+        u,
+        y: (0..n).map(|k| 1e-6 * ((k as f64) * 0.01).sin()).collect(),
+        w: None,
+    };
+    det.run(&mut rec, n as u64, &mut []).unwrap();
+    assert!(det.counters().updates > 0);
+}
+
+/// A plug-in structure without the auxiliary form under the auxiliary-model IV: the detector
+/// returns the structure's typed `Unsupported` error at the first sample (never a silent
+/// fallback).
+#[test]
+fn a_structure_without_the_auxiliary_form_fails_at_the_first_sample() {
+    use fdi_estimators::{InstrumentBank, InstrumentSource, Iv, IvConfig};
+    use fdi_traits::{Delta, FdiError, ModelStructure, Regression, StructureInfo};
+    use nalgebra::{Const, Vector1};
+    struct Gain(StructureInfo);
+    impl ModelStructure for Gain {
+        type T = f64;
+        type Np = Const<1>;
+        type State = ();
+        fn info(&self) -> &StructureInfo {
+            &self.0
+        }
+        fn n_params(&self) -> Const<1> {
+            Const
+        }
+        fn init_state(&self) {}
+        fn regress(&self, _: &mut (), k: u64, u: f64, y: f64) -> Regression<f64, Const<1>> {
+            Regression {
+                k,
+                phi: Vector1::new(u),
+                y,
+            }
+        }
+    }
+    let g = Gain(StructureInfo {
+        name: "gain",
+        theta_names: &["g"],
+        model_names: &["g"],
+        physical_names: &[],
+        warmup: 0,
+    });
+    let cfg = IvConfig {
+        dt: 1e-3,
+        gamma: 1.0,
+        lambda: 0.0,
+        p0: vec![100.0],
+        bank: InstrumentBank::Laguerre,
+        filters: 1,
+        filter_rate: 10.0,
+        pz0: 1.0,
+        warmup: 5,
+        instrument_lag: 0,
+        instruments: InstrumentSource::Auxiliary,
+    };
+    let iv = Iv::<f64, Const<1>, Delta>::new(&cfg, Const::<1>).unwrap();
+    let mut det = fdi::detector::Detector::new(g, iv, vec![]);
+    match det.step(0, 1.0, 2.0) {
+        Err(FdiError::Unsupported {
+            what: "auxiliary model",
+            reason,
+        }) => assert!(reason.contains("`gain`"), "{reason}"),
+        other => panic!("{:?}", other.map(|v| v.k)),
+    }
+}

@@ -3,10 +3,15 @@
 //! * `els` — recursive extended least squares ([`fdi_estimators::Els`]): the structure's regressor
 //!   extended with the last `order` a-posteriori residuals (an ARMAX-type moving-average equation
 //!   error); table `[estimator.els]`.
-//! * `iv` — recursive instrumental variables with instruments from the known excitation w(k)
-//!   ([`fdi_estimators::Iv`]): a bank of `filters` low-passes of w projected on φ (two-stage IV);
-//!   needs the excitation, so it runs on simulated data (recorded data without an excitation column
-//!   is refused at the first sample); table `[estimator.iv]`.
+//! * `iv` — recursive instrumental variables ([`fdi_estimators::Iv`]), table `[estimator.iv]`,
+//!   with `instruments =`
+//!   * `"excitation"` (default): a bank of `filters` filters of the known excitation w(k)
+//!     projected on φ (two-stage IV, consistent in closed loop); needs the excitation, so it runs
+//!     on simulated data or a recording with an excitation column (without one it is refused at
+//!     the first sample);
+//!   * `"auxiliary"`: the regressor of an auxiliary model — the structure's model with a lagged θ̂
+//!     simulated from the input — as instruments (IVSVF; consistent in open loop only); needs no
+//!     excitation.
 //!
 //! Both start from the structure's delta-form P(0) (SPEC 3.5) and map it to the shift form as the
 //! RLS does (SPEC 4.2), and report the same covariance scale as the RLS.
@@ -15,7 +20,9 @@ use serde::{Deserialize, Serialize};
 
 use nalgebra::{DefaultAllocator, Dim};
 
-use fdi_estimators::{Els, ElsConfig, InstrumentBank, Iv, IvConfig, MAX_FILTERS, MAX_NOISE_ORDER};
+use fdi_estimators::{
+    Els, ElsConfig, InstrumentBank, InstrumentSource, Iv, IvConfig, MAX_FILTERS, MAX_NOISE_ORDER,
+};
 use fdi_traits::{OperatorForm, PMat, PVec, ParamAlloc, Real};
 
 use super::estimators::{check_common, check_lambda, covariance_scale_of};
@@ -125,6 +132,27 @@ impl From<BankKind> for InstrumentBank {
     }
 }
 
+/// `[estimator.iv] instruments`: where the instruments come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InstrumentsKind {
+    /// Filters of the known excitation w(k), projected on φ (two-stage IV; closed loop).
+    #[default]
+    Excitation,
+    /// The regressor of an auxiliary model simulated from the input (IVSVF; open loop only; no
+    /// excitation needed).
+    Auxiliary,
+}
+
+impl From<InstrumentsKind> for InstrumentSource {
+    fn from(i: InstrumentsKind) -> Self {
+        match i {
+            InstrumentsKind::Excitation => InstrumentSource::Excitation,
+            InstrumentsKind::Auxiliary => InstrumentSource::Auxiliary,
+        }
+    }
+}
+
 /// `[estimator.iv]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -146,9 +174,14 @@ pub struct IvTable {
     pub pz0: f64,
     /// Samples of plain RLS before the instruments are used, s.
     pub warmup: f64,
-    /// Instrument lag, s (0: none): the instruments use a snapshot of the projection at least this
-    /// old, refreshed this often (≤ warmup/2).
+    /// Instrument lag, s (0: none): the instruments use a snapshot of the projection (or, with
+    /// auxiliary instruments, of the θ̂ the auxiliary model simulates with) at least this old,
+    /// refreshed this often (≤ warmup/2).
     pub instrument_lag: f64,
+    /// `"excitation"` (default: filters of the known excitation; consistent in closed loop) or
+    /// `"auxiliary"` (an auxiliary model simulated from the input; needs no excitation; consistent
+    /// in open loop only). `bank`, `filters`, `filter_rate` and `pz0` apply to `"excitation"`.
+    pub instruments: InstrumentsKind,
 }
 
 impl Default for IvTable {
@@ -162,6 +195,7 @@ impl Default for IvTable {
             pz0: 1e6,
             warmup: 0.3,
             instrument_lag: 0.02,
+            instruments: InstrumentsKind::Excitation,
         }
     }
 }
@@ -171,7 +205,7 @@ pub struct IvEstimator;
 
 impl EstimatorPlugin for IvEstimator {
     const NAME: &'static str = "iv";
-    const ABOUT: &'static str = "recursive instrumental variables, instruments from the known excitation w (two-stage, closed-loop IV), delta / shift";
+    const ABOUT: &'static str = "recursive instrumental variables, instruments from the known excitation w (two-stage, closed-loop IV) or from an auxiliary model (open loop), delta / shift";
     type Config = IvTable;
 
     fn validate(c: &IvTable, dt: f64, form: OperatorForm) -> Result<(), ConfigIssue> {
@@ -199,6 +233,15 @@ impl EstimatorPlugin for IvEstimator {
         ConfigIssue::positive("pz0", c.pz0)?;
         ConfigIssue::non_negative("warmup", c.warmup)?;
         ConfigIssue::non_negative("instrument_lag", c.instrument_lag)?;
+        if c.instruments == InstrumentsKind::Auxiliary && (c.warmup / dt).round() < 1.0 {
+            return Err(ConfigIssue::new(
+                "warmup",
+                format!(
+                    "with instruments = \"auxiliary\" the auxiliary model starts from the warm-up's least-squares estimate: needs warmup ≥ dt = {dt} s, got {} s",
+                    c.warmup
+                ),
+            ));
+        }
         if (c.instrument_lag / dt).round() > (c.warmup / dt).round() / 2.0 {
             return Err(ConfigIssue::new(
                 "instrument_lag",

@@ -265,6 +265,14 @@ pub struct Counters {
     pub bound_activations: u64,
     /// Fixed-point saturations in the detector chain (0 for floating point).
     pub overflows: u64,
+    /// Restarts of the auxiliary model of `iv` with `instruments = "auxiliary"` (written only
+    /// when non-zero).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub auxiliary_restarts: u64,
+}
+
+fn is_zero(x: &u64) -> bool {
+    *x == 0
 }
 
 impl From<GuardCounters> for Counters {
@@ -277,6 +285,7 @@ impl From<GuardCounters> for Counters {
             covariance_resets: c.covariance_resets,
             bound_activations: c.bound_activations,
             overflows: c.overflows,
+            auxiliary_restarts: c.auxiliary_restarts,
         }
     }
 }
