@@ -60,13 +60,60 @@ pub(crate) fn resolve_bounds(
 /// What the three window tests share — a front end, a window of standardised residuals and a
 /// statistic of the full window's sums Σx, Σx² — so that their scalar update ([`window_update`])
 /// and their lock-step form (`crate::window_lanes`) are one implementation.
-pub(crate) trait WindowStat<T: Real>: Clone + Send + 'static {
+pub(crate) trait WindowStat<T: Real>: WindowFields<T> + Clone + Send + 'static {
+    /// The decision of a full window with sums Σx = `s1`, Σx² = `s2`.
+    fn decide(&self, s1: T, s2: T) -> Decision;
+}
+
+/// A window test's front end and window (implemented by `window_residual_test!`).
+pub(crate) trait WindowFields<T: Real> {
     /// The front end and the window.
     fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>);
     /// The window.
     fn window(&self) -> &WindowSums<T>;
-    /// The decision of a full window with sums Σx = `s1`, Σx² = `s2`.
-    fn decide(&self, s1: T, s2: T) -> Decision;
+}
+
+/// The [`ResidualTest`] and [`WindowFields`] impls of a window test `$ty<T>` with fields `front`
+/// and `win` (its [`WindowStat`] impl adds `decide`): the name from `|t| …`, everything else
+/// shared.
+macro_rules! window_residual_test {
+    ($ty:ident, |$t:ident| $name:block) => {
+        impl<T: Real> ResidualTest<T> for $ty<T> {
+            fn name(&self) -> &str {
+                let $t = self;
+                $name
+            }
+
+            #[inline]
+            fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
+                window_update(self, obs)
+            }
+
+            fn reset(&mut self) {
+                self.front.reset();
+                self.win.clear();
+            }
+
+            fn as_any(&self) -> Option<&dyn Any> {
+                Some(self)
+            }
+
+            fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
+                crate::window_lanes::lanes_of(self, others)
+            }
+        }
+
+        impl<T: Real> WindowFields<T> for $ty<T> {
+            #[inline(always)]
+            fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
+                (&mut self.front, &mut self.win)
+            }
+            #[inline(always)]
+            fn window(&self) -> &WindowSums<T> {
+                &self.win
+            }
+        }
+    };
 }
 
 /// One update of a window test: the front end, then [`window_tail`].
@@ -210,39 +257,9 @@ impl<T: Real> ChiSquare<T> {
     }
 }
 
-impl<T: Real> ResidualTest<T> for ChiSquare<T> {
-    fn name(&self) -> &str {
-        "chi2"
-    }
-
-    #[inline]
-    fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        window_update(self, obs)
-    }
-
-    fn reset(&mut self) {
-        self.front.reset();
-        self.win.clear();
-    }
-
-    fn as_any(&self) -> Option<&dyn Any> {
-        Some(self)
-    }
-
-    fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
-        crate::window_lanes::lanes_of(self, others)
-    }
-}
+window_residual_test!(ChiSquare, |_t| { "chi2" });
 
 impl<T: Real> WindowStat<T> for ChiSquare<T> {
-    #[inline(always)]
-    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
-        (&mut self.front, &mut self.win)
-    }
-    #[inline(always)]
-    fn window(&self) -> &WindowSums<T> {
-        &self.win
-    }
     #[inline(always)]
     fn decide(&self, _s1: T, s2: T) -> Decision {
         let beta = s2.to_f64().max(0.0);
@@ -403,42 +420,14 @@ impl<T: Real> Fisher<T> {
     }
 }
 
-impl<T: Real> ResidualTest<T> for Fisher<T> {
-    fn name(&self) -> &str {
-        match self.cfg.form {
-            FisherForm::Centred => "fisher",
-            FisherForm::MeanSquare => "fisher_ms",
-        }
+window_residual_test!(Fisher, |t| {
+    match t.cfg.form {
+        FisherForm::Centred => "fisher",
+        FisherForm::MeanSquare => "fisher_ms",
     }
-
-    #[inline]
-    fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        window_update(self, obs)
-    }
-
-    fn reset(&mut self) {
-        self.front.reset();
-        self.win.clear();
-    }
-
-    fn as_any(&self) -> Option<&dyn Any> {
-        Some(self)
-    }
-
-    fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
-        crate::window_lanes::lanes_of(self, others)
-    }
-}
+});
 
 impl<T: Real> WindowStat<T> for Fisher<T> {
-    #[inline(always)]
-    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
-        (&mut self.front, &mut self.win)
-    }
-    #[inline(always)]
-    fn window(&self) -> &WindowSums<T> {
-        &self.win
-    }
     #[inline(always)]
     fn decide(&self, s1: T, s2: T) -> Decision {
         let s2 = s2.to_f64();
@@ -571,39 +560,9 @@ impl<T: Real> Student<T> {
     }
 }
 
-impl<T: Real> ResidualTest<T> for Student<T> {
-    fn name(&self) -> &str {
-        "student"
-    }
-
-    #[inline]
-    fn update(&mut self, obs: &Observation<'_, T>) -> Decision {
-        window_update(self, obs)
-    }
-
-    fn reset(&mut self) {
-        self.front.reset();
-        self.win.clear();
-    }
-
-    fn as_any(&self) -> Option<&dyn Any> {
-        Some(self)
-    }
-
-    fn lanes(&self, others: &[&dyn ResidualTest<T>]) -> Option<Box<dyn LaneTest<T>>> {
-        crate::window_lanes::lanes_of(self, others)
-    }
-}
+window_residual_test!(Student, |_t| { "student" });
 
 impl<T: Real> WindowStat<T> for Student<T> {
-    #[inline(always)]
-    fn parts(&mut self) -> (&mut ResidualFront<T>, &mut WindowSums<T>) {
-        (&mut self.front, &mut self.win)
-    }
-    #[inline(always)]
-    fn window(&self) -> &WindowSums<T> {
-        &self.win
-    }
     #[inline(always)]
     fn decide(&self, s1: T, s2: T) -> Decision {
         let s1 = s1.to_f64();
