@@ -541,9 +541,10 @@ where
                 step: reg.k,
             });
         }
-        let w = match instr {
-            Instr::Excitation(w) => Some(w),
-            _ => None,
+        let (w, aux) = match instr {
+            Instr::None => (None, None),
+            Instr::Excitation(w) => (Some(w), None),
+            Instr::Auxiliary(a) => (None, Some(a)),
         };
         if w.is_some_and(|w| !w.is_finite()) {
             self.counters.rejected_non_finite += 1;
@@ -552,10 +553,6 @@ where
                 step: reg.k,
             });
         }
-        let aux = match instr {
-            Instr::Auxiliary(a) => Some(a),
-            _ => None,
-        };
         if self.source == InstrumentSource::Auxiliary {
             // The divergence guard's scale: a running mean square of the measured target.
             self.n_y = (self.n_y + 1).min(AUX_MEMORY);
@@ -572,7 +569,7 @@ where
             self.aux_restart = true;
             use_iv = false;
         }
-        if matches!(instr, Instr::None) {
+        if w.is_none() && aux.is_none() {
             // The detector restarted the auxiliary model at this sample (or there is none).
             self.aux_restart = false;
         }

@@ -382,13 +382,11 @@ impl<T: Real, F: Form, O: Offset> ModelStructure for SecondOrder<T, F, O> {
     where
         DefaultAllocator: ParamAlloc<O::Np3>,
     {
-        let r = self.phi_of(st);
         let mut phi = PVec::<T, O::Np3>::zeros();
-        let mut x = T::zero();
-        for ((p, v), t) in phi.iter_mut().zip(r).zip(theta.iter()) {
+        for (p, v) in phi.iter_mut().zip(self.phi_of(st)) {
             *p = v;
-            x += v * *t;
         }
+        let x = phi.dot(theta);
         if !(u.is_finite() && x.is_finite()) {
             // NaN policy: a non-finite value never enters a filter state.
             return Ok(Regression {
