@@ -11,8 +11,10 @@
 //! Target (issue 7): ≤ 100 ns per sample.
 //!
 //! `closed_loop_step/lanes/<W>/<form>/f64/paper` (issue 13): W = `fdi::lanes::WIDTH` simulated
-//! runs (0..W of the null stream) through the lock-step group; time per **run-sample** (the
-//! group's time / W). The sources still run once per lane (docs/numerics.md, "Lock-step lanes").
+//! runs (0..W of the null stream) through the lock-step group, their closed loops in lock-step too
+//! (`SimSource::into_lanes`); time per **run-sample** (the group's time / W).
+//! `closed_loop_step/plant-only/lanes/<W>/f64/paper` is that lock-step source alone, per
+//! run-sample, next to `plant-only/f64/paper`.
 //!
 //! Run: `cargo bench -p fdi-benches --bench closed_loop_step -- --warm-up-time 1 --measurement-time 2`
 
@@ -94,6 +96,41 @@ fn benches(c: &mut Criterion) {
             })
         });
     }
+    // plant-only/lanes/<W>/f64/paper: the same source for runs 0..W in lock-step
+    // (`SimSource::into_lanes`, the plant's `Plant::lanes`), per run-sample.
+    {
+        let exp = scenario(FORMS[0], SCALARS[0]);
+        let mut src = lane_sources(&exp);
+        let w = src.width();
+        let mut out = vec![
+            fdi::detector::Sample {
+                w: 0.0,
+                u: 0.0,
+                y: 0.0
+            };
+            w
+        ];
+        let mut k = 0u64;
+        while k < WARM {
+            src.next(k, &mut out).expect("stable");
+            k += 1;
+        }
+        group.bench_function(format!("plant-only/lanes/{w}/f64/paper"), |b| {
+            b.iter_custom(|iters| {
+                let start = std::time::Instant::now();
+                let mut acc = 0.0;
+                for _ in 0..iters {
+                    for _ in 0..BATCH {
+                        src.next(k, &mut out).expect("the reference loop is stable");
+                        acc += out[0].y;
+                        k += 1;
+                    }
+                }
+                black_box(acc);
+                start.elapsed() / w as u32
+            })
+        });
+    }
     for scalar in SCALARS {
         for form in FORMS {
             let exp = scenario(form, scalar);
@@ -115,19 +152,22 @@ fn benches(c: &mut Criterion) {
     let w = fdi::lanes::WIDTH;
     for form in [FormName::Delta, FormName::Shift] {
         let exp = scenario(form, ScalarName::F64);
-        let srcs: Vec<Box<dyn Source>> = (0..w as u64)
-            .map(|l| {
-                Box::new(SimSource::new(&exp, l, RunKind::Null).expect("the reference loop builds"))
-                    as _
-            })
-            .collect();
-        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), srcs)
+        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), lane_sources(&exp))
             .expect("the reference scenario runs in lock-step");
         group.bench_function(format!("lanes/{w}/{}/f64/paper", form_name(form)), |b| {
             b.iter_custom(&mut timed)
         });
     }
     group.finish();
+}
+
+/// Runs 0..WIDTH of the null stream as one lock-step source (the study's path).
+fn lane_sources(exp: &Experiment) -> Box<dyn fdi::lanes::LaneSource> {
+    SimSource::into_lanes(
+        (0..fdi::lanes::WIDTH as u64)
+            .map(|l| SimSource::new(exp, l, RunKind::Null).expect("the reference loop builds"))
+            .collect(),
+    )
 }
 
 criterion_group!(closed_loop, benches);

@@ -147,16 +147,16 @@ fn benches(c: &mut Criterion) {
         .collect();
     for form in [FormName::Delta, FormName::Shift] {
         let exp = scenario(form, ScalarName::F64);
-        let srcs: Vec<Box<dyn fdi::detector::Source>> = replays
-            .iter()
-            .map(|r| {
-                Box::new(fdi_benches::Replay {
+        let srcs = fdi::lanes::EachLane(
+            replays
+                .iter()
+                .map(|r| fdi_benches::Replay {
                     u: r.u.clone(),
                     y: r.y.clone(),
-                }) as _
-            })
-            .collect();
-        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), srcs)
+                })
+                .collect(),
+        );
+        let mut timed = fdi_benches::lane_group(&exp, &nominal_bank(&exp), Box::new(srcs))
             .expect("the reference scenario runs in lock-step");
         group.bench_function(format!("lanes/{w}/{}/f64/paper2", form_name(form)), |b| {
             b.iter_custom(&mut timed)

@@ -98,7 +98,7 @@ pub fn record(exp: &Experiment, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppErr
 }
 
 /// The lock-step group of [`fdi::lanes::WIDTH`] runs of `exp` with the given bank, warmed up by
-/// [`WARM`] samples of `srcs` (one per lane), and a closure timing `iters` batches of [`BATCH`]
+/// [`WARM`] samples of `src` (lane l: run l), and a closure timing `iters` batches of [`BATCH`]
 /// further samples: it returns the time **per run** (the group's time / WIDTH), so
 /// `pipeline_step/lanes/…` and `closed_loop_step/lanes/…` read as ns per run-sample next to the
 /// scalar ids. An error when the scenario has no lock-step form or the warm-up leaves lock-step;
@@ -106,23 +106,22 @@ pub fn record(exp: &Experiment, n: usize) -> Result<(Vec<f64>, Vec<f64>), AppErr
 pub fn lane_group(
     exp: &Experiment,
     bank: &[fdi::engine::BankEntry],
-    mut srcs: Vec<Box<dyn Source>>,
+    mut src: Box<dyn fdi::lanes::LaneSource>,
 ) -> Result<impl FnMut(u64) -> std::time::Duration + use<>, AppError> {
     let w = fdi::lanes::WIDTH;
-    if srcs.len() != w {
+    if src.width() != w {
         return Err(AppError::Internal(format!(
             "a lock-step group takes {w} sources, got {}",
-            srcs.len()
+            src.width()
         )));
     }
     let mut group = exp.factory.make_group(bank)?.ok_or_else(|| {
         AppError::Internal("the scenario's model choice has no lock-step form".into())
     })?;
     let mut run = move |steps: u64| {
-        let mut refs: Vec<&mut dyn Source> = srcs.iter_mut().map(|s| &mut **s as _).collect();
         let mut obs: Vec<Vec<&mut dyn fdi::detector::Observer>> =
             (0..w).map(|_| Vec::new()).collect();
-        group.run(&mut refs, steps, &mut obs)
+        group.run(&mut *src, steps, &mut obs)
     };
     run(WARM).map_err(|f| {
         AppError::Internal(format!("the group left lock-step at {}: {}", f.k, f.reason))

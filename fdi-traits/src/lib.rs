@@ -108,7 +108,7 @@ pub use error::FdiError;
 pub use estimator::Estimator;
 pub use fault::{FaultEvent, FaultKind, FaultSchedule, FaultShape};
 pub use form::{Delta, DirectForm, Form, OperatorForm, Shift};
-pub use plant::Plant;
+pub use plant::{LanePlant, LaneRngs, Plant};
 pub use real::Real;
 pub use residual_test::{LaneTest, ResidualTest};
 pub use signal::{

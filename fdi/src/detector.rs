@@ -390,6 +390,26 @@ pub trait Source {
     fn next(&mut self, k: u64) -> Result<Sample, AppError>;
 }
 
+impl<S: Source + ?Sized> Source for Box<S> {
+    fn dt(&self) -> f64 {
+        (**self).dt()
+    }
+    #[inline]
+    fn next(&mut self, k: u64) -> Result<Sample, AppError> {
+        (**self).next(k)
+    }
+}
+
+impl<S: Source + ?Sized> Source for &mut S {
+    fn dt(&self) -> f64 {
+        (**self).dt()
+    }
+    #[inline]
+    fn next(&mut self, k: u64) -> Result<Sample, AppError> {
+        (**self).next(k)
+    }
+}
+
 /// Records what a run needs (argmin's observer shape): called after every sample.
 pub trait Observer {
     /// Called after every sample.

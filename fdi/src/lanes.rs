@@ -5,11 +5,15 @@
 //! over [`fdi_traits::Arith`] ([`SecondOrder::regress_lanes`], [`RlsLanes`]), so lane `i` is bit
 //! for bit the scalar run `i` — and the residual tests that have a lock-step form
 //! ([`ResidualTest::lanes`]: the window tests χ², Fisher, Student, one window of lane sums). The
-//! rest stays the scalar code, per lane: the signal source (plant, excitation, noise, faults), the
-//! tests without a lock-step form and the observers that reduce a run to its row (each lane has its
-//! own scalar [`Detector`], whose post-processing `Post` the scalar step also calls). So a plant or
-//! residual test needs no lane kernel, and a structure or estimator without one simply is not
-//! grouped ([`group`] returns `None`: the study runs through the scalar engine).
+//! signal sources come as one [`LaneSource`]: a study's simulated runs step their plants together
+//! where the plant has a lock-step form (`fdi::sim::SimSource::into_lanes`, [`fdi_traits::Plant::lanes`]:
+//! the closed-loop MLV's controller and ZOH step over `Arith`, each lane with its own excitation,
+//! noise stream, sensor and parameter faults), any other source runs per lane ([`EachLane`]). The
+//! rest stays the scalar code, per lane: the tests without a lock-step form and the observers that
+//! reduce a run to its row (each lane has its own scalar [`Detector`], whose post-processing `Post`
+//! the scalar step also calls). So a plant or residual test needs no lane kernel, and a structure or
+//! estimator without one simply is not grouped ([`group`] returns `None`: the study runs through
+//! the scalar engine).
 //!
 //! Supported in lock-step: f64 detectors with the `paper2`/second-order structure
 //! ([`SecondOrder`], delta or shift form, with or without the offset regressor) and the `rls`
@@ -33,7 +37,8 @@ use fdi_traits::{
     PhysicalMap, ResidualTest, Shift,
 };
 
-use crate::detector::{Detector, Observer, Source};
+use crate::detector::{Detector, Observer, Sample, Source};
+use crate::error::AppError;
 
 /// The instruction set the lanes engine's loop runs with on this machine, as pulp's run-time
 /// detection finds it: `x86-64-v3` (AVX2: one 256-bit register holds the four f64 lanes),
@@ -92,16 +97,45 @@ pub struct GroupFallback {
     pub reason: String,
 }
 
+/// The signal sources of a group's lanes: sample k of every lane at once.
+pub trait LaneSource {
+    /// Number of lanes (≤ [`WIDTH`]).
+    fn width(&self) -> usize;
+    /// Delivers sample k of every lane into `out[l]` (`out.len() == width()`; called for
+    /// k = 0, 1, … in order). An error of any lane ends the group's lock-step run.
+    fn next(&mut self, k: u64, out: &mut [Sample]) -> Result<(), AppError>;
+    /// True when the lanes' plants step in lock-step ([`fdi_traits::Plant::lanes`]) rather than
+    /// one source after the other. Default `false`.
+    fn plants_in_lock_step(&self) -> bool {
+        false
+    }
+}
+
+/// Any sources, one per lane, each delivering its own samples ([`Source::next`]).
+pub struct EachLane<S>(pub Vec<S>);
+
+impl<S: Source> LaneSource for EachLane<S> {
+    fn width(&self) -> usize {
+        self.0.len()
+    }
+    #[inline]
+    fn next(&mut self, k: u64, out: &mut [Sample]) -> Result<(), AppError> {
+        for (src, s) in self.0.iter_mut().zip(out) {
+            *s = src.next(k)?;
+        }
+        Ok(())
+    }
+}
+
 /// Up to [`WIDTH`] runs in lock-step, built fresh for one group (like a scalar detector for one
 /// run).
 pub trait GroupDetector {
-    /// Runs the next `steps` samples (k = samples run so far, …) of `srcs[l]` through lane `l`
-    /// (`srcs.len() ≤ WIDTH`, the same number on every call), calling lane `l`'s observers
-    /// `obs[l]` after each sample. A run is one call with all its samples; the benches call it in
-    /// batches.
+    /// Runs the next `steps` samples (k = samples run so far, …) of lane `l` of `src` through lane
+    /// `l` (`src.width() ≤ WIDTH`, the same on every call), calling lane `l`'s observers `obs[l]`
+    /// after each sample. A run is one call with all its samples; the benches call it in batches.
     fn run(
         &mut self,
-        srcs: &mut [&mut dyn Source],
+        src: &mut dyn LaneSource,
         steps: u64,
         obs: &mut [Vec<&mut dyn Observer>],
     ) -> Result<(), GroupFallback>;
@@ -204,7 +238,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
 {
     fn run(
         &mut self,
-        srcs: &mut [&mut dyn Source],
+        src: &mut dyn LaneSource,
         steps: u64,
         obs: &mut [Vec<&mut dyn Observer>],
     ) -> Result<(), GroupFallback> {
@@ -212,7 +246,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
         /// found at run time (module docs, "Instruction set").
         struct Op<'a, 'b, 'c, G> {
             group: &'a mut G,
-            srcs: &'a mut [&'b mut dyn Source],
+            src: &'a mut (dyn LaneSource + 'b),
             steps: u64,
             obs: &'a mut [Vec<&'c mut dyn Observer>],
         }
@@ -222,12 +256,12 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> GroupDetec
             type Output = Result<(), GroupFallback>;
             #[inline(always)]
             fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
-                self.group.run_loop(self.srcs, self.steps, self.obs)
+                self.group.run_loop(self.src, self.steps, self.obs)
             }
         }
         pulp::Arch::new().dispatch(Op {
             group: self,
-            srcs,
+            src,
             steps,
             obs,
         })
@@ -246,11 +280,11 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
     #[inline(always)]
     fn run_loop(
         &mut self,
-        srcs: &mut [&mut dyn Source],
+        src: &mut dyn LaneSource,
         steps: u64,
         obs: &mut [Vec<&mut dyn Observer>],
     ) -> Result<(), GroupFallback> {
-        let used = srcs.len();
+        let used = src.width();
         assert!(
             used <= WIDTH && obs.len() == used,
             "a group has at most WIDTH runs"
@@ -259,7 +293,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
         let model = &self.model;
         let st = &mut self.st;
         let scale = self.dets[0].model().sample_scale();
-        let mut samples = [crate::detector::Sample {
+        let mut samples = [Sample {
             w: 0.0,
             u: 0.0,
             y: 0.0,
@@ -271,16 +305,14 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
             let mut u = Lane::splat(0.0);
             let mut y = Lane::splat(0.0);
             let mut missing = 0u64;
-            for (l, src) in srcs.iter_mut().enumerate() {
-                let s = match src.next(k) {
-                    Ok(s) => s,
-                    Err(e) => return fallback(k, format!("source of lane {l}: {e}")),
-                };
+            if let Err(e) = src.next(k, &mut samples[..used]) {
+                return fallback(k, format!("source: {e}"));
+            }
+            for (l, s) in samples[..used].iter().enumerate() {
                 (u.0[l], y.0[l]) = crate::detector::adc::<f64>(scale, s.u, s.y);
                 if !(s.u.is_finite() && s.y.is_finite()) {
                     missing |= 1 << l;
                 }
-                samples[l] = s;
             }
             let (phi, ok) = model.regress_lanes(st, u, y);
             let active = ok & used_mask & !missing;

@@ -11,11 +11,12 @@ use rand_chacha::ChaCha8Rng;
 use fdi_plants::excitation::{
     Excitation, ExcitationConfig, PrbsConfig, Signal, SineConfig, StepConfig, WhiteNoiseConfig,
 };
-use fdi_traits::Plant;
+use fdi_traits::{LanePlant, Plant};
 
 use crate::detector::{Sample, Source};
 use crate::error::AppError;
 use crate::experiment::Experiment;
+use crate::lanes::{EachLane, LaneSource};
 use crate::registry::PlantContext;
 use crate::scenario::{ExcitationKind, ExcitationSection};
 
@@ -131,6 +132,90 @@ impl SimSource {
             y_index: sim.measured,
             u_index: sim.applied,
         })
+    }
+}
+
+impl SimSource {
+    /// The sources of a lock-step group's lanes (runs of one study point, lane l = `srcs[l]`):
+    /// their plants stepped together where the plant has a lock-step form ([`Plant::lanes`]),
+    /// each source by itself otherwise. Either way lane l delivers exactly `srcs[l]`'s samples.
+    pub fn into_lanes(srcs: Vec<SimSource>) -> Box<dyn LaneSource> {
+        let plant = srcs.split_first().and_then(|(first, rest)| {
+            let alike = rest.iter().all(|s| {
+                s.y_index == first.y_index
+                    && s.u_index == first.u_index
+                    && s.input.len() == first.input.len()
+                    && s.out.len() == first.out.len()
+            });
+            let others: Vec<&dyn Plant> = rest.iter().map(|s| &*s.plant).collect();
+            alike
+                .then(|| first.plant.lanes(&others))
+                .flatten()
+                .filter(|p| p.width() == srcs.len())
+        });
+        let Some(plant) = plant else {
+            return Box::new(EachLane(srcs));
+        };
+        let (n_in, n_out) = (srcs[0].input.len(), srcs[0].out.len());
+        let (y_index, u_index) = (srcs[0].y_index, srcs[0].u_index);
+        let width = srcs.len();
+        let (excitation, rngs) = srcs.into_iter().map(|s| (s.excitation, s.rng)).unzip();
+        Box::new(SimLanes {
+            plant,
+            excitation,
+            rngs,
+            input: vec![0.0; width * n_in],
+            out: vec![0.0; width * n_out],
+            n_in,
+            n_out,
+            y_index,
+            u_index,
+        })
+    }
+}
+
+/// Simulated sources whose plants step in lock-step ([`LanePlant`]); each lane keeps its own
+/// excitation and generator, and its samples are those of its own [`SimSource`] (the contract of
+/// [`LanePlant`]).
+struct SimLanes {
+    plant: Box<dyn LanePlant>,
+    excitation: Vec<Excitation>,
+    rngs: Vec<ChaCha8Rng>,
+    /// The plants' inputs and outputs, lane-major.
+    input: Vec<f64>,
+    out: Vec<f64>,
+    n_in: usize,
+    n_out: usize,
+    y_index: usize,
+    u_index: Option<usize>,
+}
+
+impl LaneSource for SimLanes {
+    fn width(&self) -> usize {
+        self.excitation.len()
+    }
+
+    fn plants_in_lock_step(&self) -> bool {
+        true
+    }
+
+    #[inline]
+    fn next(&mut self, k: u64, out: &mut [Sample]) -> Result<(), AppError> {
+        for (l, x) in self.excitation.iter_mut().enumerate() {
+            self.input[l * self.n_in] = x.value(k);
+        }
+        self.plant
+            .step(k, &self.input, &mut self.out, &mut self.rngs)?;
+        for (l, s) in out.iter_mut().enumerate() {
+            let w = self.input[l * self.n_in];
+            let y = &self.out[l * self.n_out..(l + 1) * self.n_out];
+            *s = Sample {
+                w,
+                u: self.u_index.map_or(w, |i| y[i]),
+                y: y[self.y_index],
+            };
+        }
+        Ok(())
     }
 }
 

@@ -1,6 +1,7 @@
 //! The lanes engine against the scalar engine (issue 13): byte-identical `runs.csv` and
 //! `summary.json` (but for its `engine` record) over 70 runs (not a multiple of the lane width)
-//! with parameter and sensor faults, missing samples and calibration; a configuration without a
+//! with parameter and sensor faults, missing samples and calibration — the plants in lock-step too
+//! (with every noise option, the paper and linearised variants); a configuration without a
 //! lock-step form runs scalar with the same files. (A lane whose estimator guard fires hands its
 //! group back to the scalar engine: fdi-estimators' `tests/lanes.rs` checks the guard names the
 //! lane and sample; the scalar rerun then reports exactly what the scalar engine reports.)
@@ -80,18 +81,28 @@ fn study(
 }
 
 fn same_files(text: &str, runs: u64, expect_lock_step: bool) {
+    same_files_plants(text, runs, expect_lock_step, expect_lock_step)
+}
+
+/// [`same_files`], saying also whether the groups' plants step in lock-step (`SimSource::into_lanes`).
+fn same_files_plants(text: &str, runs: u64, expect_lock_step: bool, expect_plants: bool) {
     let d = tempfile::tempdir().unwrap();
     let (s, csv_s, sum_s) = study(d.path(), text, runs, Engine::Scalar, 1).unwrap();
-    assert_eq!(s.lane_groups, [0, 0]);
+    assert_eq!(s.lane_groups, [0, 0, 0]);
     for threads in [1, 2] {
         let (l, csv_l, sum_l) = study(d.path(), text, runs, Engine::Lanes, threads).unwrap();
         assert!(csv_s == csv_l, "runs.csv differs ({threads} threads)");
         assert_eq!(sum_s, sum_l, "summary.json differs ({threads} threads)");
         let groups = (2 * runs).div_ceil(fdi::lanes::WIDTH as u64);
+        let plants = if expect_plants { groups } else { 0 };
         if expect_lock_step {
-            assert_eq!(l.lane_groups, [groups, 0], "every group in lock-step");
+            assert_eq!(
+                l.lane_groups,
+                [groups, 0, plants],
+                "every group in lock-step"
+            );
         } else {
-            assert_eq!(l.lane_groups, [0, groups], "every group scalar");
+            assert_eq!(l.lane_groups, [0, groups, 0], "every group scalar");
         }
     }
     let text = String::from_utf8(csv_s).unwrap();
@@ -102,6 +113,18 @@ fn same_files(text: &str, runs: u64, expect_lock_step: bool) {
 fn lanes_equal_scalar_with_faults_dropouts_and_calibration() {
     // 35 runs per kind: 70 runs, 17 groups of 4 and one of 2
     same_files(BASE, 35, true);
+}
+
+/// The plants in lock-step too, with every noise option of the measurement path (coloured noise,
+/// ADC, variance drift) and the linearised variant, against their own loops run one by one; the
+/// nonlinear variant has no lock-step plant (its runs' sources step one by one) and the same files.
+#[test]
+fn plants_in_lock_step_with_noise_options_and_variants() {
+    let noise = "[noise]\nstd = 1e-6\nar = [0.8]\nma = [0.2]\nadc_bits = 12\nadc_range = [-2e-4, 2e-4]\n\n[noise.variance_drift]\nshape = \"sine\"\namount = 0.3\nperiod = 0.4\n";
+    let lin = "[plant.mlv]\nvariant = \"linearised\"\n";
+    same_files_plants(&format!("{BASE}\n{noise}\n{lin}"), 9, true, true);
+    let nl = "[plant.mlv]\nvariant = \"nonlinear\"\n";
+    same_files_plants(&format!("{BASE}\n{nl}"), 5, true, false);
 }
 
 #[test]

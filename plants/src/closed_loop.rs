@@ -46,16 +46,18 @@
 //! assert!(y[closed_loop::Y_TRUE].abs() < 1e-4);       // held near the operating gap
 //! ```
 
+use alloc::boxed::Box;
 use alloc::format;
 use alloc::vec;
 use alloc::vec::Vec;
+use core::any::Any;
 
-use fdi_traits::{FdiError, Plant};
+use fdi_traits::{FdiError, LanePlant, LaneRngs, Lanes, Plant};
 
-use crate::controller::{ClosedLoopLinear, PidConfig, PidController};
+use crate::controller::{ClosedLoopLinear, PidConfig, PidController, PidState};
 use crate::measurement::Measurement;
 use crate::noise::NoiseModel;
-use crate::plant::{PhysicalPlant, fault_cases};
+use crate::plant::{LanePhysical, MAX_LANES, PhysicalPlant, fault_cases};
 
 /// Output index of the measured gap y_meas(k) (NaN during a sensor dropout).
 pub const Y_MEAS: usize = 0;
@@ -194,7 +196,7 @@ impl<P: PhysicalPlant> ClosedLoop<P> {
     }
 }
 
-impl<P: PhysicalPlant> Plant for ClosedLoop<P> {
+impl<P: PhysicalPlant + 'static> Plant for ClosedLoop<P> {
     fn dt(&self) -> f64 {
         self.plant.dt()
     }
@@ -263,5 +265,135 @@ impl<P: PhysicalPlant> Plant for ClosedLoop<P> {
 
     fn output_names(&self) -> &[&'static str] {
         &self.names
+    }
+
+    fn as_any(&self) -> Option<&dyn Any> {
+        Some(self)
+    }
+
+    /// Loops of one controller (the same gains and period) around plants whose physics has a
+    /// lock-step form ([`PhysicalPlant::lanes`]): [`ClosedLoopLanes`]. Otherwise `None`.
+    fn lanes(&self, others: &[&dyn Plant]) -> Option<Box<dyn LanePlant>> {
+        if others.len() >= MAX_LANES {
+            return None;
+        }
+        let mut loops: Vec<&ClosedLoop<P>> = vec![self];
+        for o in others {
+            let c = o.as_any()?.downcast_ref::<ClosedLoop<P>>()?;
+            if c.cfg.controller != self.cfg.controller
+                || c.plant.dt().to_bits() != self.plant.dt().to_bits()
+                || c.pu.len() != self.pu.len()
+                || c.py.len() != self.py.len()
+            {
+                return None;
+            }
+            loops.push(c);
+        }
+        let phys_others: Vec<&dyn Any> = loops[1..].iter().map(|c| &c.plant as &dyn Any).collect();
+        let phys = self.plant.lanes(&phys_others)?;
+        if phys.width() != loops.len() {
+            return None;
+        }
+        let state = |l: usize| loops.get(l).map_or([0.0; 3], |c| c.pid.state());
+        let lane = |i: usize| Lanes(core::array::from_fn(|l| state(l)[i]));
+        Some(Box::new(ClosedLoopLanes {
+            pid: self.pid.clone(),
+            st: PidState {
+                integ: lane(0),
+                d_prev: lane(1),
+                y_prev: lane(2),
+            },
+            meas: loops.iter().map(|c| c.meas.clone()).collect(),
+            y_ctrl: core::array::from_fn(|l| loops.get(l).map_or(0.0, |c| c.y_ctrl)),
+            py: vec![0.0; loops.len() * self.py.len()],
+            pu: vec![0.0; loops.len() * self.pu.len()],
+            n_py: self.py.len(),
+            n_pu: self.pu.len(),
+            phys,
+        }))
+    }
+}
+
+/// One f64 lane per loop.
+type Lane = Lanes<f64, MAX_LANES>;
+
+/// Up to [`MAX_LANES`] closed loops of one controller in lock-step ([`ClosedLoop`]'s
+/// [`Plant::lanes`]): the controller runs in lane registers through the one kernel
+/// [`PidController::step`] and the physics through its own lane form; each lane keeps its own
+/// measurement path (its noise draws from its own generator, its sensor faults, its ADC) and its
+/// own last finite measurement, exactly as [`ClosedLoop::step`] does.
+struct ClosedLoopLanes {
+    pid: PidController,
+    st: PidState<Lane>,
+    meas: Vec<Measurement>,
+    y_ctrl: [f64; MAX_LANES],
+    phys: Box<dyn LanePhysical>,
+    /// The physics' outputs and inputs, lane-major.
+    py: Vec<f64>,
+    pu: Vec<f64>,
+    n_py: usize,
+    n_pu: usize,
+}
+
+impl LanePlant for ClosedLoopLanes {
+    fn width(&self) -> usize {
+        self.meas.len()
+    }
+
+    #[inline]
+    fn step(
+        &mut self,
+        k: u64,
+        u: &[f64],
+        y: &mut [f64],
+        rngs: &mut dyn LaneRngs,
+    ) -> Result<(), FdiError> {
+        let width = self.meas.len();
+        let m = u.len() / width;
+        if m == 0 || m > self.n_pu || m * width != u.len() {
+            return Err(FdiError::DimensionMismatch {
+                what: "closed-loop inputs [w, …]",
+                expected: self.n_pu,
+                found: m,
+            });
+        }
+        if y.len() != N_OUTPUTS * width {
+            return Err(FdiError::DimensionMismatch {
+                what: "closed-loop outputs",
+                expected: N_OUTPUTS,
+                found: y.len() / width,
+            });
+        }
+        if !u.iter().all(|v| v.is_finite()) {
+            return Err(FdiError::NonFinite {
+                what: "closed-loop input",
+                step: k,
+            });
+        }
+        self.phys.output(&mut self.py);
+        let (mut yc, mut cur, mut w) = (Lane::splat(0.0), Lane::splat(0.0), Lane::splat(0.0));
+        for (l, meas) in self.meas.iter_mut().enumerate() {
+            let truth = self.py[l * self.n_py];
+            let current = self.py[l * self.n_py + 1];
+            let ym = meas.measure(k, truth, rngs.lane(l));
+            if ym.is_finite() {
+                self.y_ctrl[l] = ym;
+            }
+            (yc.0[l], cur.0[l], w.0[l]) = (self.y_ctrl[l], current, u[l * m]);
+            let out = &mut y[l * N_OUTPUTS..(l + 1) * N_OUTPUTS];
+            out[Y_MEAS] = ym;
+            out[CURRENT] = current;
+            out[Y_TRUE] = truth;
+        }
+        let dv = self.pid.step(&mut self.st, yc, cur, w);
+        for l in 0..width {
+            let pu = &mut self.pu[l * self.n_pu..(l + 1) * self.n_pu];
+            pu[0] = dv.0[l];
+            for (j, p) in pu.iter_mut().enumerate().skip(1) {
+                *p = if j < m { u[l * m + j] } else { 0.0 };
+            }
+            y[l * N_OUTPUTS + U] = dv.0[l];
+        }
+        self.phys.advance(k, &self.pu, rngs)
     }
 }

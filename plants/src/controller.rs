@@ -25,7 +25,7 @@
 use alloc::format;
 use alloc::vec::Vec;
 
-use fdi_traits::FdiError;
+use fdi_traits::{Arith, FdiError};
 use nalgebra::{Complex, DMatrix, DVector};
 
 use crate::plant::LinearModel;
@@ -109,12 +109,31 @@ pub struct PidController {
     dt: f64,
     c1: f64,
     c2: f64,
+    state: PidState<f64>,
+}
+
+/// The controller's state [I(k), D(k−1), y(k−1)] over an [`Arith`] scalar: one loop (`f64`) or
+/// several loops in lock-step ([`fdi_traits::Lanes`]), advanced by the one kernel [`PidController::step`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PidState<A> {
     /// I(k).
-    integ: f64,
+    pub integ: A,
     /// D(k−1).
-    d_prev: f64,
+    pub d_prev: A,
     /// y(k−1).
-    y_prev: f64,
+    pub y_prev: A,
+}
+
+impl<A: Arith<Elem = f64>> PidState<A> {
+    /// At rest: I = D = y(−1) = 0.
+    pub fn rest() -> Self {
+        let z = A::splat(0.0);
+        PidState {
+            integ: z,
+            d_prev: z,
+            y_prev: z,
+        }
+    }
 }
 
 /// SPEC's name for [`PidController`] with [`PidConfig::default`].
@@ -130,9 +149,7 @@ impl PidController {
             dt,
             c1,
             c2,
-            integ: 0.0,
-            d_prev: 0.0,
-            y_prev: 0.0,
+            state: PidState::rest(),
         })
     }
 
@@ -145,24 +162,35 @@ impl PidController {
     /// Δv(k) and advances I, D and y(k−1) (SPEC 2.3's order).
     #[inline]
     pub fn update(&mut self, y: f64, current: f64, w: f64) -> f64 {
-        let d = self.c1 * self.d_prev + self.c2 * (y - self.y_prev);
-        let dv = self.cfg.kp * y + self.cfg.ki * self.integ + d - self.cfg.kc * current + w;
-        self.integ += self.dt * y;
-        self.d_prev = d;
-        self.y_prev = y;
+        let mut st = self.state;
+        let dv = self.step(&mut st, y, current, w);
+        self.state = st;
+        dv
+    }
+
+    /// The update of [`PidController::update`] on a state `st` of any [`Arith`] scalar — the one
+    /// implementation, which the scalar update and the lock-step loops
+    /// ([`ClosedLoop`](crate::ClosedLoop)'s lane form) both call, so that lane `i` of a lock-step
+    /// update is bit for bit the scalar update on lane `i`'s values.
+    #[inline(always)]
+    pub fn step<A: Arith<Elem = f64>>(&self, st: &mut PidState<A>, y: A, current: A, w: A) -> A {
+        let s = A::splat;
+        let d = s(self.c1) * st.d_prev + s(self.c2) * (y - st.y_prev);
+        let dv = s(self.cfg.kp) * y + s(self.cfg.ki) * st.integ + d - s(self.cfg.kc) * current + w;
+        st.integ += s(self.dt) * y;
+        st.d_prev = d;
+        st.y_prev = y;
         dv
     }
 
     /// The controller state [I(k), D(k−1), y(k−1)] before the next update.
     pub fn state(&self) -> [f64; 3] {
-        [self.integ, self.d_prev, self.y_prev]
+        [self.state.integ, self.state.d_prev, self.state.y_prev]
     }
 
     /// Back to rest.
     pub fn reset(&mut self) {
-        self.integ = 0.0;
-        self.d_prev = 0.0;
-        self.y_prev = 0.0;
+        self.state = PidState::rest();
     }
 }
 

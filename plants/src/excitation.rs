@@ -86,11 +86,30 @@ impl Default for PrbsConfig {
 }
 
 /// The maximal-length PRBS of SPEC 2.3.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Prbs {
     amplitude: f64,
     hold: u64,
     chips: Box<[i8; Prbs::PERIOD]>,
+    /// Where sample `next` falls: its chip (mod the period) and its sample within the chip — so
+    /// that the usual in-order calls need no division (any other `k` recomputes it).
+    cursor: PrbsCursor,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct PrbsCursor {
+    next: u64,
+    chip: u64,
+    within: u64,
+}
+
+/// Two PRBS are equal when they give the same signal (the read position does not count).
+impl PartialEq for Prbs {
+    fn eq(&self, other: &Self) -> bool {
+        self.amplitude.to_bits() == other.amplitude.to_bits()
+            && self.hold == other.hold
+            && self.chips == other.chips
+    }
 }
 
 impl Prbs {
@@ -129,6 +148,7 @@ impl Prbs {
             amplitude: cfg.amplitude,
             hold: hold as u64,
             chips: Box::new(Prbs::chips()),
+            cursor: PrbsCursor::default(),
         })
     }
 
@@ -144,9 +164,24 @@ impl Prbs {
 }
 
 impl Signal for Prbs {
+    /// `amplitude · chip(k / hold)`; in-order calls step a cursor instead of dividing.
     #[inline]
     fn value(&mut self, k: u64) -> f64 {
-        self.amplitude * self.chip(k / self.hold)
+        let c = &mut self.cursor;
+        if k != c.next {
+            (c.chip, c.within) = ((k / self.hold) % Prbs::PERIOD as u64, k % self.hold);
+        }
+        let v = self.amplitude * self.chips[c.chip as usize] as f64;
+        c.next = k.wrapping_add(1);
+        c.within += 1;
+        if c.within == self.hold {
+            c.within = 0;
+            c.chip += 1;
+            if c.chip == Prbs::PERIOD as u64 {
+                c.chip = 0;
+            }
+        }
+        v
     }
 }
 
@@ -412,6 +447,27 @@ mod tests {
         let c = Prbs::chips();
         let want = [1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 1, -1];
         assert_eq!(&c[..12], &want);
+    }
+
+    /// The cursor gives `amplitude · chip(k / hold)` in order (over several periods), after a jump,
+    /// and when a sample is asked twice.
+    #[test]
+    fn cursor_equals_the_division_formula() {
+        for (chip_period, dt) in [(2e-3, 1e-4), (1e-4, 1e-4), (3e-4, 1e-4)] {
+            let cfg = PrbsConfig {
+                amplitude: 0.7,
+                chip_period,
+            };
+            let mut p = Prbs::new(&cfg, dt).unwrap();
+            let want = |p: &Prbs, k: u64| 0.7 * p.chip(k / p.hold());
+            let n = 3 * Prbs::PERIOD as u64 * p.hold() + 5;
+            for k in 0..n {
+                assert_eq!(p.value(k).to_bits(), want(&p, k).to_bits(), "k = {k}");
+            }
+            for k in [7, 7, 100_003, 2, 2, 3, 99, 98, 5_000_000_017] {
+                assert_eq!(p.value(k).to_bits(), want(&p, k).to_bits(), "k = {k}");
+            }
+        }
     }
 
     #[test]

@@ -64,13 +64,17 @@
 
 use alloc::format;
 
-use fdi_traits::{FaultSchedule, FdiError};
+use alloc::boxed::Box;
+use alloc::vec::Vec;
+use core::any::Any;
+
+use fdi_traits::{FaultSchedule, FdiError, LaneRngs, Lanes};
 use nalgebra::{DMatrix, Matrix3, Matrix3x2, Vector2, Vector3};
 
 use crate::faults::ParameterFaults;
 use crate::integrate::rk4;
-use crate::lti::DiscreteLti;
-use crate::plant::{LinearModel, PhysicalPlant};
+use crate::lti::{DiscreteLti, lti_step};
+use crate::plant::{LanePhysical, LinearModel, MAX_LANES, PhysicalPlant};
 
 /// The fault parameters of the MLV, in the order [`Mlv`] takes factors: `["R", "L0"]`.
 pub const MLV_FAULT_PARAMETERS: [&str; 2] = ["R", "L0"];
@@ -523,6 +527,23 @@ impl PhysicalPlant for Mlv {
         &MLV_FAULT_PARAMETERS
     }
 
+    /// The linear variants (`Paper`, `Linearised`) in lock-step ([`MlvLanes`]); the nonlinear one
+    /// runs per lane.
+    fn lanes(&self, others: &[&dyn Any]) -> Option<Box<dyn LanePhysical>> {
+        if self.cfg.variant == MlvVariant::Nonlinear || others.len() >= MAX_LANES {
+            return None;
+        }
+        let mut lanes = alloc::vec![self.clone()];
+        for o in others {
+            let m = o.downcast_ref::<Mlv>()?;
+            if m.cfg.variant != self.cfg.variant {
+                return None;
+            }
+            lanes.push(m.clone());
+        }
+        Some(Box::new(MlvLanes::new(lanes)))
+    }
+
     fn faults(&self) -> &FaultSchedule {
         &self.cfg.faults
     }
@@ -547,5 +568,106 @@ impl PhysicalPlant for Mlv {
             b: DMatrix::from_column_slice(3, 2, b.as_slice()),
             c: DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
         })
+    }
+}
+/// One f64 lane per run.
+type Lane = Lanes<f64, MAX_LANES>;
+
+/// Up to [`MAX_LANES`] linear MLVs (`Paper` or `Linearised`) in lock-step: the state and each lane's
+/// own Φ, Γ in lane registers, advanced by the one ZOH kernel [`lti_step`] that
+/// [`DiscreteLti::step`] also calls. Each lane keeps its own plant for its fault schedule and
+/// rediscretises (scalar, as the plant itself does) when its factors change.
+struct MlvLanes {
+    /// Lane l's plant (its schedule and discretisation; its own state is not used).
+    lanes: Vec<Mlv>,
+    x: [Lane; 3],
+    phi: [[Lane; 3]; 3],
+    gamma: [[Lane; 2]; 3],
+}
+
+impl MlvLanes {
+    fn new(lanes: Vec<Mlv>) -> Self {
+        // Spare lanes (past `lanes.len()`) repeat lane 0's system at rest: finite, never read.
+        let src = |l: usize| if l < lanes.len() { l } else { 0 };
+        let x = core::array::from_fn(|i| {
+            Lanes(core::array::from_fn(|l| {
+                if l < lanes.len() { lanes[l].x[i] } else { 0.0 }
+            }))
+        });
+        let phi = core::array::from_fn(|i| {
+            core::array::from_fn(|j| Lanes(core::array::from_fn(|l| lanes[src(l)].lti.phi[(i, j)])))
+        });
+        let gamma = core::array::from_fn(|i| {
+            core::array::from_fn(|j| {
+                Lanes(core::array::from_fn(|l| lanes[src(l)].lti.gamma[(i, j)]))
+            })
+        });
+        MlvLanes {
+            lanes,
+            x,
+            phi,
+            gamma,
+        }
+    }
+}
+
+impl LanePhysical for MlvLanes {
+    fn width(&self) -> usize {
+        self.lanes.len()
+    }
+
+    #[inline]
+    fn output(&self, y: &mut [f64]) {
+        for l in 0..self.lanes.len() {
+            y[2 * l] = self.x[0].0[l];
+            y[2 * l + 1] = self.x[2].0[l];
+        }
+    }
+
+    #[inline]
+    fn advance(&mut self, k: u64, u: &[f64], _rngs: &mut dyn LaneRngs) -> Result<(), FdiError> {
+        let mut dv = Lane::splat(0.0);
+        let mut fd = Lane::splat(0.0);
+        for (l, p) in self.lanes.iter_mut().enumerate() {
+            let (v, f) = (u[2 * l], u[2 * l + 1]);
+            if !(v.is_finite() && f.is_finite()) {
+                return Err(FdiError::NonFinite {
+                    what: "MLV input",
+                    step: k,
+                });
+            }
+            (dv.0[l], fd.0[l]) = (v, f);
+            if p.pf.is_empty() {
+                continue;
+            }
+            let factors = p.pf.factors(k);
+            if factors != p.cached {
+                p.lti = p.discrete(factors)?;
+                p.cached = factors;
+                for i in 0..3 {
+                    for j in 0..3 {
+                        self.phi[i][j].0[l] = p.lti.phi[(i, j)];
+                    }
+                    for j in 0..2 {
+                        self.gamma[i][j].0[l] = p.lti.gamma[(i, j)];
+                    }
+                }
+            }
+        }
+        let next = lti_step(
+            |i, j| self.phi[i][j],
+            |i, j| self.gamma[i][j],
+            &self.x,
+            &[dv, fd],
+        );
+        let used = (1 << self.lanes.len()) - 1;
+        if next.iter().fold(used, |m, x| m & x.finite_mask()) != used {
+            return Err(FdiError::NonFinite {
+                what: "MLV state",
+                step: k,
+            });
+        }
+        self.x = next;
+        Ok(())
     }
 }

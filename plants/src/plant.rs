@@ -10,13 +10,15 @@
 //! Both wrappers add the measurement path (noise and the *sensor* faults of the plant's schedule);
 //! the bare plant's outputs are the true values.
 
+use alloc::boxed::Box;
 use alloc::format;
 use alloc::string::String;
 use alloc::vec;
 use alloc::vec::Vec;
+use core::any::Any;
 
 use fdi_delta::zoh::Zoh;
-use fdi_traits::{FaultKind, FaultSchedule, FdiError};
+use fdi_traits::{FaultKind, FaultSchedule, FdiError, LaneRngs};
 use nalgebra::{Complex, DMatrix};
 
 /// The bare physics of a simulated plant (true values, f64, slice I/O, object-safe).
@@ -66,6 +68,37 @@ pub trait PhysicalPlant: Send {
     /// The continuous-time small-signal model about the nominal operating point, with the fault
     /// parameters multiplied by `factors` (same order as [`fault_parameters`](Self::fault_parameters)).
     fn linearise(&self, factors: &[f64]) -> Result<LinearModel, FdiError>;
+    /// A lock-step form of this plant (lane 0) and `others` (lanes 1, …: plants of the same type
+    /// built for other runs, as [`Any`], all at the same sample), or `None` (the default): then a
+    /// loop wrapper steps each plant by itself, so a plant never has to know about lanes. The
+    /// form owns copies of the lanes' states and must follow [`LanePhysical`]'s contract.
+    fn lanes(&self, others: &[&dyn Any]) -> Option<Box<dyn LanePhysical>> {
+        let _ = others;
+        None
+    }
+}
+
+/// The widest lock-step group the built-in plants' lane forms take ([`PhysicalPlant::lanes`],
+/// [`fdi_traits::Plant::lanes`]): four f64 lanes, one AVX2 register.
+pub const MAX_LANES: usize = 4;
+
+/// Several copies of one [`PhysicalPlant`] in lock-step, one run per lane (the bare physics under a
+/// loop wrapper's lane form).
+///
+/// # Contract
+/// Lane `l`'s outputs are `y[l·n .. (l+1)·n]` and its inputs `u[l·m .. (l+1)·m]`, with `n` and `m`
+/// the plant's [`n_outputs`](PhysicalPlant::n_outputs) and [`n_inputs`](PhysicalPlant::n_inputs).
+/// Lane by lane, [`output`](LanePhysical::output) and [`advance`](LanePhysical::advance) give bit
+/// for bit what that lane's own plant gives; `advance` fails where any lane's own `advance` would
+/// fail (the caller then reruns the lanes one by one), and after a failure the form is not used
+/// again.
+pub trait LanePhysical: Send {
+    /// Number of lanes.
+    fn width(&self) -> usize;
+    /// Every lane's true outputs at the current sample.
+    fn output(&self, y: &mut [f64]);
+    /// Advances every lane from sample `k` to `k + 1`, lane `l` holding its inputs.
+    fn advance(&mut self, k: u64, u: &[f64], rngs: &mut dyn LaneRngs) -> Result<(), FdiError>;
 }
 
 /// A continuous-time linear model ẋ = A x + B u, y = C x (deviation variables).

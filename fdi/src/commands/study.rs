@@ -193,9 +193,10 @@ pub fn montecarlo(
         let engine = match engine {
             montecarlo::Engine::Scalar => "scalar engine".to_string(),
             montecarlo::Engine::Lanes => format!(
-                "lanes engine, {} lanes: {} groups in lock-step, {} scalar",
+                "lanes engine, {} lanes: {} groups in lock-step ({} with their plants), {} scalar",
                 crate::lanes::WIDTH,
                 study.lane_groups[0],
+                study.lane_groups[2],
                 study.lane_groups[1]
             ),
         };
@@ -233,7 +234,7 @@ pub fn bench_engines(
     let mut reference: Option<String> = None;
     let mut identical = true;
     let mut n_rows = 0;
-    let mut grouped = [0u64; 2];
+    let mut grouped = [0u64; 3];
     for r in 0..REPEATS {
         for (e, &engine) in engines.iter().enumerate() {
             let opts = StudyOptions {
@@ -279,7 +280,7 @@ pub fn bench_engines(
     print(&format!(
         "{n_rows} runs (fault and fault-free) per repeat, {threads_used} thread(s), {REPEATS} repeats interleaved\n\
          scalar engine:                 runs/s {}  (median {:.0})\n\
-         lanes engine, {} lanes:         runs/s {}  (median {:.0}; {} groups in lock-step, {} scalar)\n\
+         lanes engine, {} lanes:         runs/s {}  (median {:.0}; {} groups in lock-step, {} with their plants, {} scalar)\n\
          lanes / scalar (medians): {:.2}×; rows identical in every repeat: {}\n",
         fmt(&rates[0]),
         median(&rates[0]),
@@ -287,6 +288,7 @@ pub fn bench_engines(
         fmt(&rates[1]),
         median(&rates[1]),
         grouped[0],
+        grouped[2],
         grouped[1],
         median(&rates[1]) / median(&rates[0]),
         if identical { "yes" } else { "NO" }

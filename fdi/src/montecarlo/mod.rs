@@ -108,6 +108,9 @@ impl EngineInfo {
 struct LaneStats {
     grouped: std::sync::atomic::AtomicU64,
     scalar: std::sync::atomic::AtomicU64,
+    /// Groups in lock-step whose plants stepped in lock-step too
+    /// ([`crate::lanes::LaneSource::plants_in_lock_step`]).
+    plants: std::sync::atomic::AtomicU64,
 }
 
 /// The defaults a study applies to its scenario before resolving it — the command's and the
@@ -234,9 +237,10 @@ pub struct Study {
     pub meta: StudyMeta,
     /// This shard (index, count).
     pub shard: (u64, u64),
-    /// Groups of runs the lanes engine ran in lock-step and through the scalar engine (both 0 for
-    /// the scalar engine, and for a study read back or merged); not written.
-    pub lane_groups: [u64; 2],
+    /// Groups of runs the lanes engine ran in lock-step and through the scalar engine, and of the
+    /// former those whose plants stepped in lock-step too (all 0 for the scalar engine, and for a
+    /// study read back or merged); not written.
+    pub lane_groups: [u64; 3],
 }
 
 /// The sweep points of an experiment: (values of the swept keys, the experiment at that point).
@@ -274,7 +278,7 @@ struct PointResult {
     layout: Layout,
     rows: Vec<RunRow>,
     thresholds: BTreeMap<String, Option<Region>>,
-    lane_groups: [u64; 2],
+    lane_groups: [u64; 3],
 }
 
 /// What every run of a study point shares (the scalar and the lanes engine build each run's
@@ -410,12 +414,13 @@ impl RunObs<'_> {
 
 /// Runs `group` (at most [`crate::lanes::WIDTH`] runs) in lock-step; `None` when the model choice
 /// has no lock-step form or the group left lock-step (the caller reruns it scalar, which
-/// reproduces the scalar engine's rows or its error, with the run index).
+/// reproduces the scalar engine's rows or its error, with the run index). With the rows: whether
+/// the plants stepped in lock-step too.
 fn lane_group(
     ctx: &PointCtx<'_>,
     bank: &[crate::engine::BankEntry],
     group: &[(u64, RunKind)],
-) -> Result<Option<Vec<RunRow>>, AppError> {
+) -> Result<Option<(Vec<RunRow>, bool)>, AppError> {
     let exp = ctx.exp;
     if ctx.control.check().is_err() {
         return Ok(None);
@@ -430,24 +435,23 @@ fn lane_group(
             Err(_) => return Ok(None),
         }
     }
+    let mut src = SimSource::into_lanes(srcs);
+    let plants = src.plants_in_lock_step();
     let mut runs: Vec<RunObs<'_>> = group.iter().map(|&(i, kind)| ctx.start(i, kind)).collect();
     {
-        let mut src_refs: Vec<&mut dyn crate::detector::Source> = srcs
-            .iter_mut()
-            .map(|s| s as &mut dyn crate::detector::Source)
-            .collect();
         let mut obs: Vec<Vec<&mut dyn Observer>> = runs.iter_mut().map(|r| r.observers()).collect();
-        if det.run(&mut src_refs, ctx.steps, &mut obs).is_err() {
+        if det.run(&mut *src, ctx.steps, &mut obs).is_err() {
             return Ok(None);
         }
     }
     let det = &*det;
-    Ok(Some(
+    Ok(Some((
         runs.into_iter()
             .enumerate()
             .map(|(l, r)| r.finish(ctx, &|th| det.physical_of(l, th), det.counters(l).overflows))
             .collect(),
-    ))
+        plants,
+    )))
 }
 
 fn simulate_point(
@@ -526,10 +530,13 @@ fn simulate_point(
             let groups: Vec<Vec<RunRow>> = indices
                 .par_chunks(crate::lanes::WIDTH)
                 .map(|group| -> Result<Vec<RunRow>, AppError> {
-                    if let Some(rows) = lane_group(&ctx, &bank, group)? {
+                    if let Some((rows, plants)) = lane_group(&ctx, &bank, group)? {
                         lane_stats
                             .grouped
                             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        lane_stats
+                            .plants
+                            .fetch_add(plants as u64, std::sync::atomic::Ordering::Relaxed);
                         for _ in &rows {
                             bar.inc(1);
                         }
@@ -572,6 +579,7 @@ fn simulate_point(
         lane_groups: [
             lane_stats.grouped.into_inner(),
             lane_stats.scalar.into_inner(),
+            lane_stats.plants.into_inner(),
         ],
     })
 }
@@ -605,7 +613,7 @@ pub fn simulate_with(
         let mut rows = Vec::new();
         let mut thresholds = Vec::new();
         let mut point_values = Vec::new();
-        let mut lane_groups = [0, 0];
+        let mut lane_groups = [0, 0, 0];
         for (p, (values, pexp)) in pts.iter().enumerate() {
             control.check()?;
             let r = simulate_point(pexp, p, opts, &bar, control)?;
@@ -622,6 +630,7 @@ pub fn simulate_with(
             thresholds.push(r.thresholds);
             lane_groups[0] += r.lane_groups[0];
             lane_groups[1] += r.lane_groups[1];
+            lane_groups[2] += r.lane_groups[2];
             point_values.push(values.clone());
         }
         bar.finish_and_clear();
@@ -807,7 +816,7 @@ pub fn read(dir: &Path) -> Result<Study, AppError> {
         rows,
         meta: shard.meta,
         shard: (shard.shard[0], shard.shard[1]),
-        lane_groups: [0, 0],
+        lane_groups: [0, 0, 0],
     })
 }
 
@@ -995,7 +1004,7 @@ pub fn merge(dirs: &[PathBuf], allow_mixed_versions: bool) -> Result<Study, AppE
         rows,
         meta: shard.meta,
         shard: (0, 1),
-        lane_groups: [0, 0],
+        lane_groups: [0, 0, 0],
     })
 }
 
