@@ -237,8 +237,12 @@ impl BatchMeans {
         self.current += event as u64;
         if self.fill == self.batch_len {
             self.batches += 1;
-            self.sum += self.current as u128;
-            self.sum_sq += (self.current as u128) * (self.current as u128);
+            // An empty batch adds 0 to both sums: skip the u128 arithmetic.
+            if self.current != 0 {
+                let c = self.current as u128;
+                self.sum += c;
+                self.sum_sq += c * c;
+            }
             self.fill = 0;
             self.current = 0;
         }
@@ -620,10 +624,19 @@ impl RunScore {
     /// Scores the decision at sample `k`.
     #[inline]
     pub fn observe(&mut self, k: u64, d: &Decision) {
-        if k < self.cfg.monitor_start || d.statistic().is_none() {
+        if d.statistic().is_some() {
+            self.observe_alarm(k, d.is_alarm());
+        }
+    }
+
+    /// Scores a decision at sample `k` that has a statistic (a [`Decision::NoFault`] for
+    /// `alarm = false`, a [`Decision::Alarm`] for `alarm = true`): the same as [`Self::observe`]
+    /// of that decision, for callers that classified the statistic themselves.
+    #[inline]
+    pub fn observe_alarm(&mut self, k: u64, alarm: bool) {
+        if k < self.cfg.monitor_start {
             return;
         }
-        let alarm = d.is_alarm();
         match self.cfg.fault_at {
             Some(kf) if k >= kf => {
                 if alarm && self.delay.is_none() && k - kf < self.cfg.horizon {
@@ -632,7 +645,10 @@ impl RunScore {
             }
             _ => {
                 self.trials += 1;
-                self.batches.push(alarm);
+                // Batches of one sample are the trials themselves: `finish` adds them at once.
+                if self.batches.batch_len != 1 {
+                    self.batches.push(alarm);
+                }
                 if alarm {
                     self.alarms += 1;
                     if self.first_false_alarm.is_none() {
@@ -645,6 +661,13 @@ impl RunScore {
 
     /// The run's outcome.
     pub fn finish(mut self) -> RunOutcome {
+        if self.batches.batch_len == 1 {
+            // What `push` gives for each of the trials: a completed batch of count 0 or 1 (so
+            // Σc = Σc² = the alarms), nothing left partial.
+            self.batches.batches += self.trials;
+            self.batches.sum += self.alarms as u128;
+            self.batches.sum_sq += self.alarms as u128;
+        }
         self.batches.end_run();
         RunOutcome {
             trials: self.trials,
@@ -778,4 +801,149 @@ pub struct MetricsSummary {
     pub arl1: Option<f64>,
     /// ARL0 in decisions.
     pub arl0: Option<ArlSummary>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fdi_traits::Bounds;
+
+    /// The scoring as it was written before the batch-of-one shortcut and the skipped empty
+    /// batches: every pre-fault trial pushed, every completed batch added in u128.
+    fn reference(cfg: ScoringConfig, decisions: &[(u64, Decision)]) -> RunOutcome {
+        let batch_len = cfg.batch_len.max(1);
+        let (mut fill, mut current, mut batches, mut sum, mut sum_sq) =
+            (0u64, 0u64, 0u64, 0u128, 0u128);
+        let (mut trials, mut alarms) = (0u64, 0u64);
+        let (mut first, mut delay) = (None, None);
+        for &(k, ref d) in decisions {
+            if k < cfg.monitor_start || d.statistic().is_none() {
+                continue;
+            }
+            let alarm = d.is_alarm();
+            match cfg.fault_at {
+                Some(kf) if k >= kf => {
+                    if alarm && delay.is_none() && k - kf < cfg.horizon {
+                        delay = Some(k - kf);
+                    }
+                }
+                _ => {
+                    trials += 1;
+                    fill += 1;
+                    current += alarm as u64;
+                    if fill == batch_len {
+                        batches += 1;
+                        sum += current as u128;
+                        sum_sq += (current as u128) * (current as u128);
+                        fill = 0;
+                        current = 0;
+                    }
+                    if alarm {
+                        alarms += 1;
+                        if first.is_none() {
+                            first = Some(trials);
+                        }
+                    }
+                }
+            }
+        }
+        RunOutcome {
+            trials,
+            false_alarms: alarms,
+            first_false_alarm: first,
+            faulty: cfg.fault_at.is_some(),
+            detection_delay: delay,
+            batches: BatchMeans {
+                batch_len,
+                fill: 0,
+                current: 0,
+                batches,
+                sum,
+                sum_sq,
+            },
+        }
+    }
+
+    #[test]
+    fn run_score_equals_the_plain_scoring() {
+        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let b = Bounds::upper(1.0);
+        for case in 0..400u64 {
+            let cfg = ScoringConfig {
+                monitor_start: next() % 50,
+                fault_at: (case % 3 != 0).then(|| next() % 300),
+                horizon: next() % 100,
+                batch_len: [0, 1, 1, 2, 3, 7, 10][(case % 7) as usize],
+            };
+            // alarms in clusters of varying density, warm-up and invalid samples in between
+            let density = next() % 100;
+            let decisions: Vec<(u64, Decision)> = (0..400u64)
+                .map(|k| {
+                    let r = next() % 100;
+                    let d = match r {
+                        0..=4 => Decision::Warmup,
+                        5..=7 => Decision::Invalid,
+                        _ if r < 8 + density / 3 => Decision::Alarm {
+                            statistic: 2.0,
+                            bounds: b,
+                        },
+                        _ => Decision::NoFault {
+                            statistic: 0.5,
+                            bounds: b,
+                        },
+                    };
+                    (k, d)
+                })
+                .collect();
+            let mut score = RunScore::new(cfg);
+            for (k, d) in &decisions {
+                score.observe(*k, d);
+            }
+            assert_eq!(
+                score.finish(),
+                reference(cfg, &decisions),
+                "case {case}: {cfg:?}"
+            );
+            // the same through observe_alarm (the decisions that have a statistic)
+            let mut score = RunScore::new(cfg);
+            for (k, d) in &decisions {
+                if d.statistic().is_some() {
+                    score.observe_alarm(*k, d.is_alarm());
+                }
+            }
+            assert_eq!(score.finish(), reference(cfg, &decisions), "case {case}");
+        }
+    }
+
+    #[test]
+    fn batch_means_skip_of_empty_batches_keeps_the_sums() {
+        for batch_len in [1u64, 2, 5] {
+            let mut b = BatchMeans::new(batch_len).unwrap();
+            let (mut sum, mut sum_sq, mut cur, mut fill, mut batches) =
+                (0u128, 0u128, 0u64, 0u64, 0u64);
+            for i in 0..1000u64 {
+                let e = (i * i + 3 * i) % 7 < 2;
+                b.push(e);
+                fill += 1;
+                cur += e as u64;
+                if fill == batch_len {
+                    batches += 1;
+                    sum += cur as u128;
+                    sum_sq += (cur as u128) * (cur as u128);
+                    fill = 0;
+                    cur = 0;
+                }
+            }
+            assert_eq!(
+                (b.batches, b.sum, b.sum_sq, b.fill, b.current),
+                (batches, sum, sum_sq, fill, cur)
+            );
+        }
+    }
 }

@@ -45,6 +45,82 @@ pub fn exceedance(stat: f64, b: &Bounds) -> f64 {
     }
 }
 
+/// Keeps `max = max(max, exceedance(stat, b))` over a stream of statistics without evaluating most
+/// exceedances: [`ExceedanceHull::raise`] leaves `max` exactly as
+/// `let s = exceedance(stat, b); if s > *max { *max = s }` leaves it (NaN never raises it), bit for
+/// bit, but skips the divisions for a statistic that provably cannot raise it.
+///
+/// Why the skip is exact: for a region with a finite upper edge u > 0, [`exceedance`] as a function
+/// of the statistic x (with the same region) is quasi-convex — |x|/u, x/u (rounded divisions by
+/// u > 0 are non-decreasing in the dividend), or max(x/u, l/x) with +∞ for x ≤ 0 (the maximum of a
+/// non-decreasing and a non-increasing function) — so on every x between two statistics a and b it
+/// is at most max(exceedance(a), exceedance(b)). The hull `[lo, hi]` of the statistics seen with the
+/// current region (each ≤ `max` once seen, since `max` only grows) therefore holds no statistic that
+/// exceeds `max`. A region of another shape, or a new region (compared bit for bit), starts an empty
+/// hull; a non-finite statistic (exceedance NaN) never enters it.
+#[derive(Clone, Copy, Debug)]
+pub struct ExceedanceHull {
+    bounds: Bounds,
+    /// u finite and > 0: the hull may be used.
+    shaped: bool,
+    lo: f64,
+    hi: f64,
+}
+
+impl Default for ExceedanceHull {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ExceedanceHull {
+    /// An empty hull.
+    pub const fn new() -> Self {
+        ExceedanceHull {
+            bounds: Bounds::two_sided(f64::NAN, f64::NAN),
+            shaped: false,
+            lo: f64::INFINITY,
+            hi: f64::NEG_INFINITY,
+        }
+    }
+
+    /// `let s = exceedance(stat, b); if s > *max { *max = s }`. `max` must be the same value this
+    /// hull last left it (or larger): only then does the hull's guarantee hold.
+    #[inline]
+    pub fn raise(&mut self, max: &mut f64, stat: f64, b: &Bounds) {
+        if stat >= self.lo
+            && stat <= self.hi
+            && b.upper.to_bits() == self.bounds.upper.to_bits()
+            && b.lower.to_bits() == self.bounds.lower.to_bits()
+        {
+            return;
+        }
+        self.raise_slow(max, stat, b);
+    }
+
+    #[inline(never)]
+    fn raise_slow(&mut self, max: &mut f64, stat: f64, b: &Bounds) {
+        if b.upper.to_bits() != self.bounds.upper.to_bits()
+            || b.lower.to_bits() != self.bounds.lower.to_bits()
+        {
+            *self = ExceedanceHull {
+                bounds: *b,
+                shaped: b.upper.is_finite() && b.upper > 0.0,
+                lo: f64::INFINITY,
+                hi: f64::NEG_INFINITY,
+            };
+        }
+        let s = exceedance(stat, b);
+        if s > *max {
+            *max = s;
+        }
+        if self.shaped && !s.is_nan() {
+            self.lo = self.lo.min(stat);
+            self.hi = self.hi.max(stat);
+        }
+    }
+}
+
 /// ROC points (probability of a false alarm per run, detection rate) as an alarm threshold c on the
 /// per-run largest score moves over every observed score, from (1, 1) to (0, 0). `fault` and `null`
 /// are the per-run scores of fault and fault-free runs; an alarm is a score strictly above c. Empty
@@ -293,6 +369,103 @@ mod tests {
         assert_eq!(exceedance(-3.0, &sym), 1.5);
         let up = Bounds::upper(5.0);
         assert_eq!(exceedance(10.0, &up), 2.0);
+    }
+
+    /// Statistics and regions that exercise every branch of `exceedance`: ±0, ±∞, NaN, values on
+    /// and around the edges, tiny and huge magnitudes.
+    fn hull_stream(seed: u64, n: usize) -> Vec<(f64, Bounds)> {
+        let mut s = seed | 1;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let regions = [
+            Bounds::upper(5.0),
+            Bounds::upper(1e-300),
+            Bounds::upper(0.0),
+            Bounds::upper(-2.0),
+            Bounds::upper(f64::INFINITY),
+            Bounds::upper(f64::NAN),
+            Bounds::two_sided(-2.0, 2.0),
+            Bounds::two_sided(-2.0, 2.0 + 1e-13),
+            Bounds::two_sided(0.5, 1.5),
+            Bounds::two_sided(70.0, 130.0),
+            Bounds::two_sided(1e-300, 1e300),
+            Bounds::two_sided(0.0, 3.0),
+            Bounds::two_sided(-1.0, 3.0),
+            Bounds::two_sided(2.0, 1.0),
+            Bounds::two_sided(-0.0, 0.0),
+            Bounds::two_sided(f64::NAN, 1.0),
+        ];
+        let mut b = regions[0];
+        (0..n)
+            .map(|_| {
+                if next() % 50 == 0 {
+                    b = regions[(next() % regions.len() as u64) as usize];
+                }
+                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                let x = match next() % 20 {
+                    0 => f64::NAN,
+                    1 => f64::INFINITY,
+                    2 => f64::NEG_INFINITY,
+                    3 => 0.0,
+                    4 => -0.0,
+                    5 => b.upper,
+                    6 => b.lower,
+                    7 => -b.upper,
+                    8 => f64::from_bits(b.upper.to_bits().wrapping_add(next() % 3).wrapping_sub(1)),
+                    9 => f64::from_bits(next()),
+                    10 => (u - 0.5) * 1e-300,
+                    _ => (u - 0.3) * 10.0 * (1 + next() % 4) as f64,
+                };
+                (x, b)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exceedance_hull_keeps_the_plain_maximum_bit_for_bit() {
+        for seed in 0..300u64 {
+            let stream = hull_stream(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15), 2000);
+            let (mut plain, mut fast) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+            let mut hull = ExceedanceHull::new();
+            for (i, (x, b)) in stream.iter().enumerate() {
+                let s = exceedance(*x, b);
+                if s > plain {
+                    plain = s;
+                }
+                hull.raise(&mut fast, *x, b);
+                assert_eq!(
+                    fast.to_bits(),
+                    plain.to_bits(),
+                    "seed {seed}, step {i}: {x} in {b:?}"
+                );
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn exceedance_hull_equals_the_plain_maximum(
+            xs in proptest::collection::vec(proptest::num::f64::ANY, 0..200),
+            lower in proptest::num::f64::ANY,
+            upper in proptest::num::f64::ANY,
+            change in 0usize..200,
+        ) {
+            let (mut plain, mut fast) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+            let mut hull = ExceedanceHull::new();
+            for (i, &x) in xs.iter().enumerate() {
+                let b = if i < change { Bounds::two_sided(lower, upper) } else { Bounds::upper(upper) };
+                let s = exceedance(x, &b);
+                if s > plain {
+                    plain = s;
+                }
+                hull.raise(&mut fast, x, &b);
+                proptest::prop_assert_eq!(fast.to_bits(), plain.to_bits());
+            }
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@
 use std::io::Write;
 
 use fdi_tests::metrics::{RunOutcome, RunScore, ScoringConfig};
-use fdi_tests::scoring::exceedance;
+use fdi_tests::scoring::ExceedanceHull;
 use fdi_traits::{Bounds, Decision};
 
 use crate::detector::{Observer, Sample, StepView};
@@ -181,20 +181,33 @@ impl WindowMeans {
     }
 }
 
-impl Observer for WindowMeans {
-    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
-        if v.missing {
-            return Ok(());
+impl WindowMeans {
+    /// Adds sample `v` to window `w`.
+    #[inline(never)]
+    fn add(&mut self, w: usize, v: &StepView<'_>) {
+        self.count[w] += 1;
+        for (s, x) in self.theta_sum[w].iter_mut().zip(v.theta) {
+            *s += *x;
         }
-        for (w, (lo, hi)) in [self.before, self.after].into_iter().enumerate() {
-            if v.k >= lo && v.k < hi {
-                self.count[w] += 1;
-                for (s, x) in self.theta_sum[w].iter_mut().zip(v.theta) {
-                    *s += *x;
-                }
-                for (s, x) in self.model_sum[w].iter_mut().zip(v.model) {
-                    *s += *x;
-                }
+        for (s, x) in self.model_sum[w].iter_mut().zip(v.model) {
+            *s += *x;
+        }
+    }
+}
+
+impl Observer for WindowMeans {
+    /// Most samples lie in neither window: the test is all the work for them.
+    #[inline]
+    fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        let k = v.k;
+        let in_before = k >= self.before.0 && k < self.before.1;
+        let in_after = k >= self.after.0 && k < self.after.1;
+        if (in_before || in_after) && !v.missing {
+            if in_before {
+                self.add(0, v);
+            }
+            if in_after {
+                self.add(1, v);
             }
         }
         Ok(())
@@ -206,9 +219,19 @@ impl Observer for WindowMeans {
 /// for its calibrated threshold (`twins[i]`).
 #[derive(Clone, Debug)]
 pub struct DetectionTracker {
-    twins: Vec<Twin>,
-    nominal: Vec<RunScore>,
-    calibrated: Vec<RunScore>,
+    tests: Vec<TrackedTest>,
+    monitor_start: u64,
+    /// `fault + horizon` (None: fault-free, or past `u64::MAX`): no score changes from this sample
+    /// on (a detection counts only inside the horizon), so the tracker stops looking there.
+    end: Option<u64>,
+}
+
+/// One nominal test's scores and how its calibrated threshold is evaluated.
+#[derive(Clone, Debug)]
+struct TrackedTest {
+    twin: Twin,
+    nominal: RunScore,
+    calibrated: RunScore,
 }
 
 /// One test's scored run under its nominal and (if any) calibrated threshold.
@@ -229,36 +252,60 @@ impl DetectionTracker {
             horizon,
             batch_len: 1,
         };
-        let n = twins.len();
         DetectionTracker {
-            twins,
-            nominal: vec![RunScore::new(cfg); n],
-            calibrated: vec![RunScore::new(cfg); n],
+            tests: twins
+                .into_iter()
+                .map(|twin| TrackedTest {
+                    twin,
+                    nominal: RunScore::new(cfg),
+                    calibrated: RunScore::new(cfg),
+                })
+                .collect(),
+            monitor_start,
+            end: fault.and_then(|kf| kf.checked_add(horizon)),
         }
     }
 
     /// The outcomes, test by test.
     pub fn finish(self) -> Vec<TestOutcome> {
-        self.nominal
+        self.tests
             .into_iter()
-            .zip(self.calibrated)
-            .zip(self.twins)
-            .map(|((n, c), t)| TestOutcome {
-                nominal: n.finish(),
-                calibrated: t.is_some().then(|| c.finish()),
+            .map(|t| TestOutcome {
+                nominal: t.nominal.finish(),
+                calibrated: t.twin.is_some().then(|| t.calibrated.finish()),
             })
             .collect()
     }
 }
 
 impl Observer for DetectionTracker {
+    /// What `RunScore::observe` of each test's decision and of [`Twin::decision`] gives, with the
+    /// samples no score looks at (before `monitor_start`, from `fault + horizon` on) skipped as a
+    /// whole, and a [`Twin::Bounds`] twin classified only when there is a statistic (its alarm is
+    /// `!bounds.accepts(statistic)`, as `Decision::classify` decides it).
     #[inline]
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
-        for i in 0..self.twins.len() {
-            let d = &v.decisions[i];
-            self.nominal[i].observe(v.k, d);
-            if let Some(c) = self.twins[i].decision(d, v.decisions) {
-                self.calibrated[i].observe(v.k, &c);
+        let k = v.k;
+        if k < self.monitor_start || self.end.is_some_and(|e| k >= e) {
+            return Ok(());
+        }
+        for (t, d) in self.tests.iter_mut().zip(v.decisions) {
+            match d.statistic() {
+                Some(s) => {
+                    t.nominal.observe_alarm(k, d.is_alarm());
+                    match t.twin {
+                        Twin::None => {}
+                        Twin::Bank(j) => t.calibrated.observe(k, &v.decisions[j]),
+                        Twin::Bounds(b) => t.calibrated.observe_alarm(k, !b.accepts(s)),
+                    }
+                }
+                // Without a statistic only a second copy can score (the own decision, and so a
+                // `Bounds` twin's, is ignored by RunScore).
+                None => {
+                    if let Twin::Bank(j) = t.twin {
+                        t.calibrated.observe(k, &v.decisions[j]);
+                    }
+                }
             }
         }
         Ok(())
@@ -272,6 +319,8 @@ pub struct ScoreTracker {
     to: u64,
     /// Per nominal test: the largest score (−∞ when none was seen).
     pub max: Vec<f64>,
+    /// Per nominal test: which statistics cannot raise `max` (skips their exceedance).
+    hulls: Vec<ExceedanceHull>,
 }
 
 impl ScoreTracker {
@@ -281,24 +330,24 @@ impl ScoreTracker {
             from,
             to,
             max: vec![f64::NEG_INFINITY; n],
+            hulls: vec![ExceedanceHull::new(); n],
         }
     }
 }
 
 impl Observer for ScoreTracker {
+    /// For each decision with a statistic, `max = exceedance(statistic, bounds)` when that is
+    /// larger ([`ExceedanceHull::raise`]: the same maximum, bit for bit).
     #[inline]
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.k < self.from || v.k >= self.to {
             return Ok(());
         }
-        for (m, d) in self.max.iter_mut().zip(v.decisions) {
+        for ((m, h), d) in self.max.iter_mut().zip(&mut self.hulls).zip(v.decisions) {
             if let Decision::NoFault { statistic, bounds } | Decision::Alarm { statistic, bounds } =
                 d
             {
-                let s = exceedance(*statistic, bounds);
-                if s > *m {
-                    *m = s;
-                }
+                h.raise(m, *statistic, bounds);
             }
         }
         Ok(())
@@ -457,5 +506,171 @@ impl Observer for ResidualKeeper {
             self.monitored.push(e);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fdi_tests::scoring::exceedance;
+
+    /// The detection scoring and the exceedance maximum as written before (every sample, every
+    /// twin through `Twin::decision`, every exceedance evaluated).
+    fn reference(
+        monitor: u64,
+        fault: Option<u64>,
+        horizon: u64,
+        twins: &[Twin],
+        (from, to): (u64, u64),
+        steps: &[Vec<Decision>],
+    ) -> (Vec<TestOutcome>, Vec<f64>) {
+        let cfg = ScoringConfig {
+            monitor_start: monitor,
+            fault_at: fault,
+            horizon,
+            batch_len: 1,
+        };
+        let mut nominal = vec![RunScore::new(cfg); twins.len()];
+        let mut calibrated = vec![RunScore::new(cfg); twins.len()];
+        let mut max = vec![f64::NEG_INFINITY; twins.len()];
+        for (k, decisions) in steps.iter().enumerate() {
+            let k = k as u64;
+            for i in 0..twins.len() {
+                let d = &decisions[i];
+                nominal[i].observe(k, d);
+                if let Some(c) = twins[i].decision(d, decisions) {
+                    calibrated[i].observe(k, &c);
+                }
+            }
+            if k >= from && k < to {
+                for (m, d) in max.iter_mut().zip(decisions) {
+                    if let Decision::NoFault { statistic, bounds }
+                    | Decision::Alarm { statistic, bounds } = d
+                    {
+                        let s = exceedance(*statistic, bounds);
+                        if s > *m {
+                            *m = s;
+                        }
+                    }
+                }
+            }
+        }
+        let outcomes = nominal
+            .into_iter()
+            .zip(calibrated)
+            .zip(twins)
+            .map(|((n, c), t)| TestOutcome {
+                nominal: n.finish(),
+                calibrated: t.is_some().then(|| c.finish()),
+            })
+            .collect();
+        (outcomes, max)
+    }
+
+    #[test]
+    fn trackers_equal_the_plain_scoring() {
+        let mut st = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            st ^= st << 13;
+            st ^= st >> 7;
+            st ^= st << 17;
+            st
+        };
+        let nominal = [
+            Bounds::upper(2.0),
+            Bounds::two_sided(0.5, 1.5),
+            Bounds::two_sided(-2.0, 2.0),
+        ];
+        for case in 0..200u64 {
+            let steps_n = 300 + next() % 200;
+            let monitor = next() % 60;
+            let fault = (case % 3 != 0).then(|| next() % steps_n);
+            let horizon = [0, 1, 50, 1000, u64::MAX][(next() % 5) as usize];
+            let window = (next() % steps_n, next() % (2 * steps_n));
+            // tests 0..3 nominal; test 2's twin is a second copy at index 3
+            let twins = [
+                Twin::Bounds(Bounds::upper(1.5)),
+                if case % 2 == 0 {
+                    Twin::Bounds(Bounds::two_sided(0.6, 1.4))
+                } else {
+                    Twin::None
+                },
+                Twin::Bank(3),
+            ];
+            let steps: Vec<Vec<Decision>> = (0..steps_n)
+                .map(|_| {
+                    (0..4)
+                        .map(|i| {
+                            let b = nominal[i.min(2)];
+                            let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                            let s = match next() % 40 {
+                                0 => return Decision::Warmup,
+                                1 => return Decision::Invalid,
+                                2 => f64::NAN,
+                                3 => f64::INFINITY,
+                                4 => -0.0,
+                                5 => b.upper,
+                                _ => (u - 0.2) * 3.0,
+                            };
+                            Decision::classify(s, b)
+                        })
+                        .collect()
+                })
+                .collect();
+            let (want, want_max) = reference(monitor, fault, horizon, &twins, window, &steps);
+            let mut tracker = DetectionTracker::new(monitor, fault, horizon, twins.to_vec());
+            let mut scores = ScoreTracker::new(window.0, window.1, 3);
+            let sample = Sample {
+                w: 0.0,
+                u: 0.0,
+                y: 0.0,
+            };
+            for (k, decisions) in steps.iter().enumerate() {
+                let view = StepView {
+                    k: k as u64,
+                    missing: false,
+                    eps: 0.0,
+                    phi: &[],
+                    theta: &[],
+                    model: &[],
+                    decisions,
+                };
+                tracker.on_step(&sample, &view).unwrap();
+                scores.on_step(&sample, &view).unwrap();
+            }
+            assert_eq!(tracker.finish(), want, "case {case}");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&scores.max), bits(&want_max), "case {case}");
+        }
+    }
+
+    #[test]
+    fn window_means_sum_only_valid_samples_in_their_windows() {
+        let mut wm = WindowMeans::new((2, 5), (4, 8), 2, 1);
+        let sample = Sample {
+            w: 0.0,
+            u: 0.0,
+            y: 0.0,
+        };
+        for k in 0..10u64 {
+            let th = [k as f64, 0.5 * k as f64];
+            let model = [-(k as f64)];
+            let view = StepView {
+                k,
+                missing: k == 6,
+                eps: 0.0,
+                phi: &[],
+                theta: &th,
+                model: &model,
+                decisions: &[],
+            };
+            wm.on_step(&sample, &view).unwrap();
+        }
+        // before: k = 2, 3, 4; after: k = 4, 5, 7 (6 is missing)
+        assert_eq!(wm.theta_mean(0), Some(vec![3.0, 1.5]));
+        assert_eq!(wm.theta_mean(1), Some(vec![16.0 / 3.0, 8.0 / 3.0]));
+        assert_eq!(wm.model_mean(1), Some(vec![-16.0 / 3.0]));
+        let empty = WindowMeans::new((3, 3), (9, 2), 1, 1);
+        assert_eq!(empty.theta_mean(0), None);
     }
 }
