@@ -76,6 +76,9 @@ pub struct QuantileSketch {
     ln_gamma: f64,
     /// Index of the last regular bucket (overflow is `top + 1`).
     top: i32,
+    /// How close (in buckets) the estimate t = ln(a/m)/ln γ may come to an integer and still give
+    /// the bucket without checking it against the edges ([`Self::index`]).
+    margin: f64,
     /// Signed keys: 0 is |x| < m; +(i + 1) is [m γⁱ, m γⁱ⁺¹); −(i + 1) is (−m γⁱ⁺¹, −m γⁱ].
     buckets: BTreeMap<i32, u64>,
     pos_inf: u64,
@@ -123,6 +126,11 @@ impl QuantileSketch {
             cfg,
             ln_gamma,
             top: libm::ceil(span) as i32,
+            margin: index_margin(
+                cfg.min_magnitude,
+                cfg.max_magnitude / cfg.min_magnitude,
+                ln_gamma,
+            ),
             buckets: BTreeMap::new(),
             pos_inf: 0,
             neg_inf: 0,
@@ -164,11 +172,28 @@ impl QuantileSketch {
     }
 
     /// Regular index i with edge(i) ≤ a < edge(i + 1) (a ≥ m), capped at the overflow index.
+    ///
+    /// The estimate i = ⌊t⌋, t = ln(a/m)/ln γ, is corrected against [`Self::edge`] — unless t lies
+    /// farther than `margin` from an integer: then edge(i) ≤ a < edge(i + 1) holds by the rounding
+    /// error bound of [`index_margin`], the corrections would not move i, and their two `exp` are
+    /// skipped (the same index, for every a).
+    #[inline]
     fn index(&self, a: f64) -> i32 {
         if a > self.cfg.max_magnitude {
             return self.top + 1;
         }
-        let mut i = libm::floor(libm::log(a / self.cfg.min_magnitude) / self.ln_gamma) as i32;
+        let t = libm::log(a / self.cfg.min_magnitude) / self.ln_gamma;
+        let fl = libm::floor(t);
+        let frac = t - fl;
+        if frac >= self.margin && frac <= 1.0 - self.margin && fl >= 0.0 && fl <= self.top as f64 {
+            return fl as i32;
+        }
+        self.index_checked(a, fl)
+    }
+
+    /// [`Self::index`] from the estimate `fl` = ⌊t⌋, corrected against the edges.
+    fn index_checked(&self, a: f64, fl: f64) -> i32 {
+        let mut i = fl as i32;
         i = i.clamp(0, self.top);
         while i > 0 && a < self.edge(i) {
             i -= 1;
@@ -330,6 +355,29 @@ impl QuantileSketch {
             self.max
         })
     }
+}
+
+/// The margin (in buckets) of [`QuantileSketch::index`]'s unchecked estimate, for a sketch spanning
+/// the magnitude ratio `ratio` = max/min from `min_magnitude` on, with ln γ = `ln_gamma`.
+///
+/// With u = 2⁻⁵³ and `log`, `exp` within 1 ulp (2u relative; libm documents < 1 ulp for both):
+/// an edge m·exp(i ln γ) carries a logarithmic error of at most i·ln γ·u (the product i·ln γ) +
+/// 2u (exp) + u (the product with m); the estimate's L·t = ln(a/m) up to u (a/m) + 2u·ln(a/m)
+/// (log) + u·ln(a/m) (the division). With X = ln(ratio) + 2 ln γ ≥ i ln γ and ln(a/m), the sum is
+/// below u·(4X + 5): when t's distance from the nearest integer exceeds that divided by ln γ,
+/// edge(⌊t⌋) ≤ a < edge(⌊t⌋ + 1). The margin is 16 times this bound, and at least 1e-9 (a few
+/// values in 10⁹ take the checked path).
+fn index_margin(min_magnitude: f64, ratio: f64, ln_gamma: f64) -> f64 {
+    if !(min_magnitude.is_normal() && ratio.is_finite()) {
+        // a subnormal m·exp(…) is not within 1 ulp relative: always check.
+        return 1.0;
+    }
+    let u = f64::EPSILON / 2.0;
+    let x = libm::log(ratio) + 2.0 * ln_gamma;
+    let bound = u * (4.0 * x + 5.0) / ln_gamma;
+    let m = (16.0 * bound).max(1e-9);
+    // NaN or a margin that leaves no room: always check.
+    if m.is_finite() && m < 0.25 { m } else { 1.0 }
 }
 
 /// What a calibrated threshold should achieve on fault-free data.
@@ -506,6 +554,138 @@ mod tests {
 
     fn sketch() -> QuantileSketch {
         QuantileSketch::new(SketchConfig::default()).unwrap()
+    }
+
+    /// The bucket index as it was computed before the unchecked fast path (ln, then corrected
+    /// against the exp-based edges on every value).
+    fn index_reference(s: &QuantileSketch, a: f64) -> i32 {
+        if a > s.cfg.max_magnitude {
+            return s.top + 1;
+        }
+        let mut i = libm::floor(libm::log(a / s.cfg.min_magnitude) / s.ln_gamma) as i32;
+        i = i.clamp(0, s.top);
+        while i > 0 && a < s.edge(i) {
+            i -= 1;
+        }
+        while i < s.top && a >= s.edge(i + 1) {
+            i += 1;
+        }
+        i
+    }
+
+    fn key_reference(s: &QuantileSketch, x: f64) -> i32 {
+        let a = x.abs();
+        if a < s.cfg.min_magnitude {
+            0
+        } else if x > 0.0 {
+            index_reference(s, a) + 1
+        } else {
+            -(index_reference(s, a) + 1)
+        }
+    }
+
+    fn index_configs() -> Vec<SketchConfig> {
+        let d = SketchConfig::default();
+        vec![
+            d,
+            SketchConfig {
+                relative_accuracy: 1e-2,
+                ..d
+            },
+            SketchConfig {
+                relative_accuracy: 0.1,
+                min_magnitude: 1e-3,
+                max_magnitude: 1e3,
+            },
+            SketchConfig {
+                relative_accuracy: 1e-5,
+                min_magnitude: 0.5,
+                max_magnitude: 2.0,
+            },
+            SketchConfig {
+                relative_accuracy: 3e-4,
+                min_magnitude: 1e-300,
+                max_magnitude: 1e-290,
+            },
+            SketchConfig {
+                relative_accuracy: 1e-3,
+                min_magnitude: 1e280,
+                max_magnitude: 1e300,
+            },
+            SketchConfig {
+                relative_accuracy: 0.05,
+                min_magnitude: 1e-310,
+                max_magnitude: 1e-300,
+            },
+        ]
+    }
+
+    #[test]
+    fn fast_bucket_index_equals_the_checked_one_at_every_edge() {
+        for cfg in index_configs() {
+            let s = QuantileSketch::new(cfg).unwrap();
+            let mut fast = 0u64;
+            // every edge and its neighbours up to 3 ulps either side, both signs
+            for i in 0..=s.top + 1 {
+                let e = s.edge(i);
+                for d in -3i64..=3 {
+                    let a = f64::from_bits((e.to_bits() as i64 + d) as u64);
+                    for x in [a, -a] {
+                        assert_eq!(s.key(x), key_reference(&s, x), "{cfg:?}: {x:e} (edge {i})");
+                    }
+                    if a >= cfg.min_magnitude && a <= cfg.max_magnitude {
+                        let t = libm::log(a / cfg.min_magnitude) / s.ln_gamma;
+                        let f = t - libm::floor(t);
+                        fast += (f >= s.margin && f <= 1.0 - s.margin) as u64;
+                    }
+                }
+            }
+            // the edges themselves and their neighbours take the checked path
+            assert_eq!(fast, 0, "{cfg:?}");
+        }
+    }
+
+    #[test]
+    fn fast_bucket_index_equals_the_checked_one_on_random_values() {
+        let mut st = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            st ^= st << 13;
+            st ^= st >> 7;
+            st ^= st << 17;
+            st
+        };
+        for cfg in index_configs() {
+            let s = QuantileSketch::new(cfg).unwrap();
+            let (lo, hi) = (libm::log(cfg.min_magnitude), libm::log(cfg.max_magnitude));
+            for _ in 0..300_000 {
+                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                // log-uniform over a range a little wider than the sketch's, and raw bit patterns
+                let x = if next() % 8 == 0 {
+                    f64::from_bits(next())
+                } else {
+                    libm::exp(lo - 1.0 + u * (hi - lo + 2.0))
+                };
+                if !x.is_finite() {
+                    continue;
+                }
+                let x = if next() % 2 == 0 { x } else { -x };
+                assert_eq!(s.key(x), key_reference(&s, x), "{cfg:?}: {x:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn index_margin_is_small_for_the_default_sketch() {
+        let s = sketch();
+        assert!(s.margin > 0.0 && s.margin < 1e-8, "{}", s.margin);
+        // a subnormal minimum always checks
+        let t = QuantileSketch::new(SketchConfig {
+            relative_accuracy: 0.05,
+            min_magnitude: 1e-310,
+            max_magnitude: 1e-300,
+        })
+        .unwrap();
+        assert_eq!(t.margin, 1.0);
     }
 
     #[test]
