@@ -239,23 +239,31 @@ fn mean(x: &[f64]) -> f64 {
 pub fn acf(x: &[f64], max_lag: usize) -> Result<Vec<f64>, FdiError> {
     check_series(x, 2)?;
     let m = mean(x);
-    let d: Vec<f64> = x.iter().map(|v| v - m).collect();
+    let mut d = Vec::with_capacity(x.len() + LAG_BLOCK);
+    d.extend(x.iter().map(|v| v - m));
     let c0: f64 = d.iter().map(|v| v * v).sum();
+    acf_of_deviations(d, c0, max_lag)
+}
+
+/// [`acf`] from the deviations d = x − x̄ (capacity for [`LAG_BLOCK`] more values spares a copy)
+/// and c0 = Σ d² (in ascending order).
+fn acf_of_deviations(d: Vec<f64>, c0: f64, max_lag: usize) -> Result<Vec<f64>, FdiError> {
     if c0.is_nan() || c0 <= 0.0 {
         return Err(FdiError::invalid(
             "residuals",
             "the series is constant: its autocorrelation is undefined",
         ));
     }
-    let lags = max_lag.min(x.len() - 1);
+    let lags = max_lag.min(d.len() - 1);
     Ok(lag_products(d, lags).into_iter().map(|s| s / c0).collect())
 }
 
 /// Σ_{i < n−k} d(k + i)·d(i) for k = 0..=lags, each sum taken in ascending i exactly as the plain
-/// one-lag-at-a-time loop takes it (the same roundings, bit for bit), but [`LAG_BLOCK`] lags per
-/// pass over the data: the block's sums are independent chains the compiler keeps in vector
+/// one-lag-at-a-time loop takes it (the same roundings, bit for bit), but up to [`LAG_BLOCK`] lags
+/// per pass over the data: the block's sums are independent chains the compiler keeps in vector
 /// registers, instead of one latency-bound chain per lag (≈ 4× faster at 43 lags of 20 000
-/// samples, the size the Monte Carlo study diagnoses per run).
+/// samples, the size the Monte Carlo study diagnoses per run; the fixed-size windows of
+/// [`lag_block`] and blocks of up to 16 lags another ≈ 1.6× in a stand-alone micro-benchmark).
 fn lag_products(mut d: Vec<f64>, lags: usize) -> Vec<f64> {
     let n = d.len();
     // zero padding, so the block's unused lags (past `lags`) read in bounds; their sums are dropped
@@ -263,31 +271,53 @@ fn lag_products(mut d: Vec<f64>, lags: usize) -> Vec<f64> {
     let mut out = Vec::with_capacity(lags + 1);
     let mut k0 = 0;
     while k0 <= lags {
-        let b = (lags + 1 - k0).min(LAG_BLOCK);
-        // −0.0: the neutral element `Iterator::sum` starts from
-        let mut acc = [-0.0_f64; LAG_BLOCK];
-        // terms every lag of the block has: the block's largest lag k0 + b − 1 has n − k0 − b + 1
-        let common = n - (k0 + b - 1);
-        for (i, &di) in d[..common].iter().enumerate() {
-            let ahead = &d[k0 + i..k0 + i + LAG_BLOCK];
-            for (a, x) in acc.iter_mut().zip(ahead) {
-                *a += x * di;
-            }
-        }
-        for (j, a) in acc.iter_mut().enumerate().take(b) {
-            let k = k0 + j;
-            for i in common..n - k {
-                *a += d[k + i] * d[i];
-            }
-        }
-        out.extend_from_slice(&acc[..b]);
+        let rest = lags + 1 - k0;
+        // the widest block that is not mostly unused lags
+        let b = if rest > 8 {
+            lag_block::<16>(&d, n, k0, rest.min(16), &mut out)
+        } else if rest > 4 {
+            lag_block::<8>(&d, n, k0, rest, &mut out)
+        } else {
+            lag_block::<4>(&d, n, k0, rest, &mut out)
+        };
         k0 += b;
     }
     out
 }
 
-/// Lags summed per pass in [`lag_products`].
-const LAG_BLOCK: usize = 8;
+/// Appends the sums of lags `k0..k0 + b` (b ≤ B) to `out` (`d` holds n values and ≥ B − 1
+/// padding zeros) and returns b.
+fn lag_block<const B: usize>(
+    d: &[f64],
+    n: usize,
+    k0: usize,
+    b: usize,
+    out: &mut Vec<f64>,
+) -> usize {
+    // −0.0: the neutral element `Iterator::sum` starts from
+    let mut acc = [-0.0_f64; B];
+    // terms every lag of the block has: the block's largest lag k0 + b − 1 has n − k0 − b + 1
+    let common = n - (k0 + b - 1);
+    // window i is d[k0 + i .. k0 + i + B]: the B lags' factors of the term with d(i)
+    for (w, &di) in d[k0..k0 + common + B - 1].windows(B).zip(&d[..common]) {
+        if let Ok(w) = <&[f64; B]>::try_from(w) {
+            for (a, x) in acc.iter_mut().zip(w) {
+                *a += x * di;
+            }
+        }
+    }
+    for (j, a) in acc.iter_mut().enumerate().take(b) {
+        let k = k0 + j;
+        for i in common..n - k {
+            *a += d[k + i] * d[i];
+        }
+    }
+    out.extend_from_slice(&acc[..b]);
+    b
+}
+
+/// Most lags summed per pass in [`lag_products`].
+const LAG_BLOCK: usize = 16;
 
 /// Half-widths of Bartlett's band for r_0..r_L (statsmodels' `acf(alpha=1 − confidence)`):
 /// 0 at lag 0, z/√n at lag 1, z √((1 + 2 Σ_{j=1}^{k−1} r_j²)/n) at lag k.
@@ -357,7 +387,6 @@ pub fn ljung_box(
 /// Jarque–Bera on `x` (≥ 3 finite samples, not all equal; statsmodels `jarque_bera`).
 pub fn jarque_bera(x: &[f64]) -> Result<JarqueBera, FdiError> {
     check_series(x, 3)?;
-    let n = x.len() as f64;
     let m = mean(x);
     let (mut m2, mut m3, mut m4) = (0.0, 0.0, 0.0);
     for v in x {
@@ -367,6 +396,12 @@ pub fn jarque_bera(x: &[f64]) -> Result<JarqueBera, FdiError> {
         m3 += d2 * d;
         m4 += d2 * d2;
     }
+    jarque_bera_of_sums(x.len(), m2, m3, m4)
+}
+
+/// [`jarque_bera`] from the sums Σd², Σd³, Σd⁴ (d = x − x̄, ascending order) of n samples.
+fn jarque_bera_of_sums(n: usize, m2: f64, m3: f64, m4: f64) -> Result<JarqueBera, FdiError> {
+    let n = n as f64;
     let (m2, m3, m4) = (m2 / n, m3 / n, m4 / n);
     if m2.is_nan() || m2 <= 0.0 {
         return Err(FdiError::invalid(
@@ -430,32 +465,35 @@ pub fn kolmogorov_sf(x: f64) -> f64 {
 /// (≥ 3 finite samples, not all equal), with its asymptotic Kolmogorov p-value.
 pub fn cusum_of_squares(x: &[f64]) -> Result<CusumOfSquares, FdiError> {
     check_series(x, 3)?;
-    let n = x.len();
     let m = mean(x);
     let total: f64 = x.iter().map(|v| (v - m) * (v - m)).sum();
+    cusum_of_squares_of(x, m, total)
+}
+
+/// [`cusum_of_squares`] with the mean `m` and `total` = Σ(x − m)² (ascending order) known: ω̂₄
+/// and the running sums in one pass (ω̂₄'s check comes first, as when computed before the scan).
+fn cusum_of_squares_of(x: &[f64], m: f64, total: f64) -> Result<CusumOfSquares, FdiError> {
+    let n = x.len();
     let s2 = total / n as f64;
-    let w4 = x
-        .iter()
-        .map(|v| {
-            let d2 = (v - m) * (v - m);
-            (d2 - s2) * (d2 - s2)
-        })
-        .sum::<f64>()
-        / n as f64;
-    if w4.is_nan() || w4 <= 0.0 {
-        return Err(FdiError::invalid(
-            "residuals",
-            "the squared deviations are constant: the CUSUM of squares is undefined",
-        ));
-    }
+    // −0.0: where `Iterator::sum` starts
+    let mut w4 = -0.0;
     let (mut c, mut best, mut argmax) = (0.0, -1.0, 0);
     for (k, v) in x.iter().enumerate() {
-        c += (v - m) * (v - m);
+        let d2 = (v - m) * (v - m);
+        w4 += (d2 - s2) * (d2 - s2);
+        c += d2;
         let b = (c - (k + 1) as f64 / n as f64 * total).abs();
         if b > best {
             best = b;
             argmax = k + 1;
         }
+    }
+    let w4 = w4 / n as f64;
+    if w4.is_nan() || w4 <= 0.0 {
+        return Err(FdiError::invalid(
+            "residuals",
+            "the squared deviations are constant: the CUSUM of squares is undefined",
+        ));
     }
     let statistic = best / (n as f64 * w4).sqrt();
     Ok(CusumOfSquares {
@@ -505,15 +543,29 @@ pub fn diagnose(x: &[f64], cfg: &DiagnosticsConfig) -> Result<ResidualDiagnostic
     let shown = cfg
         .acf_lags
         .unwrap_or_else(|| ((10.0 * (n as f64).log10()) as usize).min(n - 1));
-    let r = acf(x, shown.max(h))?;
+    // One mean and one pass for the sums every check takes (each check computed alone takes
+    // them in the same order, so the results are the same bit for bit): the deviations d for the
+    // ACF, Σd² (the ACF's c0, the CUSUM's total, the variance; also Jarque–Bera's m2, which starts
+    // from +0.0 rather than −0.0 — no term d² is −0.0, so the sums agree), Σd³ and Σd⁴.
+    let m = mean(x);
+    let mut d = Vec::with_capacity(n + LAG_BLOCK);
+    let (mut ss, mut m3, mut m4) = (-0.0, 0.0, 0.0);
+    for v in x {
+        let dv = v - m;
+        d.push(dv);
+        let d2 = dv * dv;
+        ss += d2;
+        m3 += d2 * dv;
+        m4 += d2 * d2;
+    }
+    let r = acf_of_deviations(d, ss, shown.max(h))?;
     let lb = ljung_box(&r, n, h, p)?;
     let values: Vec<f64> = r[..=shown.min(r.len() - 1)].to_vec();
     let bartlett = bartlett_band(&values, n, cfg.band_confidence)?;
     let z = crate::quantiles::normal_upper((1.0 - cfg.band_confidence) / 2.0)?;
-    let jb = jarque_bera(x)?;
-    let cs = cusum_of_squares(x)?;
-    let m = mean(x);
-    let std = (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1) as f64).sqrt();
+    let jb = jarque_bera_of_sums(n, ss, m3, m4)?;
+    let cs = cusum_of_squares_of(x, m, ss)?;
+    let std = (ss / (n - 1) as f64).sqrt();
     let check_level = cfg.level / 3.0;
     let white = lb.p_value >= check_level;
     let gaussian = jb.p_value >= check_level;
@@ -644,6 +696,262 @@ mod tests {
         let d = [0.0, 1.0, 0.0];
         let got = lag_products(d.to_vec(), 2);
         assert_eq!(got[1].to_bits(), naive(&d, 1).to_bits());
+    }
+
+    /// The residual diagnostics as written before the one-pass sums (each check on its own, the
+    /// ACF one lag at a time): the reference the fused [`diagnose`] must equal bit for bit.
+    mod reference {
+        use super::super::{
+            Acf, Assumption, CusumOfSquares, DiagnosticsConfig, JarqueBera, ResidualDiagnostics,
+            bartlett_band, check_series, kolmogorov_sf, ljung_box, ljung_box_lags, mean,
+            segment_variances,
+        };
+        use alloc::string::String;
+        use alloc::vec::Vec;
+        use fdi_traits::FdiError;
+
+        pub(super) fn acf(x: &[f64], max_lag: usize) -> Result<Vec<f64>, FdiError> {
+            check_series(x, 2)?;
+            let m = mean(x);
+            let d: Vec<f64> = x.iter().map(|v| v - m).collect();
+            let c0: f64 = d.iter().map(|v| v * v).sum();
+            if c0.is_nan() || c0 <= 0.0 {
+                return Err(FdiError::invalid(
+                    "residuals",
+                    "the series is constant: its autocorrelation is undefined",
+                ));
+            }
+            let lags = max_lag.min(x.len() - 1);
+            Ok((0..=lags)
+                .map(|k| d[k..].iter().zip(&d).map(|(a, b)| a * b).sum::<f64>() / c0)
+                .collect())
+        }
+
+        pub(super) fn jarque_bera(x: &[f64]) -> Result<JarqueBera, FdiError> {
+            check_series(x, 3)?;
+            let n = x.len() as f64;
+            let m = mean(x);
+            let (mut m2, mut m3, mut m4) = (0.0, 0.0, 0.0);
+            for v in x {
+                let d = v - m;
+                let d2 = d * d;
+                m2 += d2;
+                m3 += d2 * d;
+                m4 += d2 * d2;
+            }
+            let (m2, m3, m4) = (m2 / n, m3 / n, m4 / n);
+            if m2.is_nan() || m2 <= 0.0 {
+                return Err(FdiError::invalid(
+                    "residuals",
+                    "the series is constant: skewness and kurtosis are undefined",
+                ));
+            }
+            let skewness = m3 / m2.powf(1.5);
+            let kurtosis = m4 / (m2 * m2);
+            let jb = n / 6.0 * (skewness * skewness + (kurtosis - 3.0).powi(2) / 4.0);
+            Ok(JarqueBera {
+                statistic: jb,
+                p_value: (-jb / 2.0).exp(),
+                skewness,
+                kurtosis,
+            })
+        }
+
+        pub(super) fn cusum_of_squares(x: &[f64]) -> Result<CusumOfSquares, FdiError> {
+            check_series(x, 3)?;
+            let n = x.len();
+            let m = mean(x);
+            let total: f64 = x.iter().map(|v| (v - m) * (v - m)).sum();
+            let s2 = total / n as f64;
+            let w4 = x
+                .iter()
+                .map(|v| {
+                    let d2 = (v - m) * (v - m);
+                    (d2 - s2) * (d2 - s2)
+                })
+                .sum::<f64>()
+                / n as f64;
+            if w4.is_nan() || w4 <= 0.0 {
+                return Err(FdiError::invalid(
+                    "residuals",
+                    "the squared deviations are constant: the CUSUM of squares is undefined",
+                ));
+            }
+            let (mut c, mut best, mut argmax) = (0.0, -1.0, 0);
+            for (k, v) in x.iter().enumerate() {
+                c += (v - m) * (v - m);
+                let b = (c - (k + 1) as f64 / n as f64 * total).abs();
+                if b > best {
+                    best = b;
+                    argmax = k + 1;
+                }
+            }
+            let statistic = best / (n as f64 * w4).sqrt();
+            Ok(CusumOfSquares {
+                statistic,
+                p_value: kolmogorov_sf(statistic),
+                argmax,
+            })
+        }
+
+        pub(super) fn diagnose(
+            x: &[f64],
+            cfg: &DiagnosticsConfig,
+        ) -> Result<ResidualDiagnostics, FdiError> {
+            if !(cfg.level > 0.0 && cfg.level < 1.0) {
+                return Err(FdiError::invalid(
+                    "level",
+                    format!("must lie in (0, 1), got {}", cfg.level),
+                ));
+            }
+            if !(cfg.band_confidence > 0.0 && cfg.band_confidence < 1.0) {
+                return Err(FdiError::invalid(
+                    "band_confidence",
+                    format!("must lie in (0, 1), got {}", cfg.band_confidence),
+                ));
+            }
+            check_series(x, 20)?;
+            let n = x.len();
+            let p = cfg.fitted_params;
+            let h = cfg.ljung_box_lags.unwrap_or_else(|| ljung_box_lags(n, p));
+            let shown = cfg
+                .acf_lags
+                .unwrap_or_else(|| ((10.0 * (n as f64).log10()) as usize).min(n - 1));
+            let r = acf(x, shown.max(h))?;
+            let lb = ljung_box(&r, n, h, p)?;
+            let values: Vec<f64> = r[..=shown.min(r.len() - 1)].to_vec();
+            let bartlett = bartlett_band(&values, n, cfg.band_confidence)?;
+            let z = crate::quantiles::normal_upper((1.0 - cfg.band_confidence) / 2.0)?;
+            let jb = jarque_bera(x)?;
+            let cs = cusum_of_squares(x)?;
+            let m = mean(x);
+            let std = (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1) as f64).sqrt();
+            let check_level = cfg.level / 3.0;
+            let white = lb.p_value >= check_level;
+            let gaussian = jb.p_value >= check_level;
+            let constant_variance = cs.p_value >= check_level;
+            let failed: Vec<Assumption> = [
+                (white, Assumption::White),
+                (gaussian, Assumption::Gaussian),
+                (constant_variance, Assumption::ConstantVariance),
+            ]
+            .into_iter()
+            .filter_map(|(ok, a)| (!ok).then_some(a))
+            .collect();
+            let mut d = ResidualDiagnostics {
+                samples: n,
+                mean: m,
+                std,
+                level: cfg.level,
+                check_level,
+                fitted_params: p,
+                acf: Acf {
+                    values,
+                    white_band: z / (n as f64).sqrt(),
+                    bartlett_band: bartlett,
+                    confidence: cfg.band_confidence,
+                },
+                ljung_box: lb,
+                jarque_bera: jb,
+                cusum_of_squares: cs,
+                segment_variances: segment_variances(x, cfg.segments),
+                white,
+                gaussian,
+                constant_variance,
+                failed,
+                verdict: String::new(),
+            };
+            d.verdict = d.verdict_of(&d.failed);
+            Ok(d)
+        }
+    }
+
+    fn series(seed: u64, n: usize, kind: u32) -> Vec<f64> {
+        let mut s = seed | 1;
+        let mut u = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let mut ar = 0.0;
+        (0..n)
+            .map(|k| {
+                let g = (-2.0 * u().ln()).sqrt() * (2.0 * core::f64::consts::PI * u()).cos();
+                match kind {
+                    0 => g,
+                    1 => {
+                        ar = 0.8 * ar + g;
+                        ar
+                    }
+                    2 => g * g * g,                             // heavy tails
+                    3 => g * (1.0 + 0.5 * k as f64 / n as f64), // variance drift
+                    4 => 1e-6 * g + 3e-3,                       // the study's scale, offset
+                    5 => (k % 3) as f64,                        // few values, ties
+                    6 => 1e150 * g,                             // squares near overflow
+                    7 => 1e200 * g,                             // squares overflow to ∞
+                    8 => {
+                        if k % 2 == 0 {
+                            1.0
+                        } else {
+                            -1.0
+                        }
+                    } // constant squares
+                    _ => 5.0,                                   // constant
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fused_diagnose_equals_the_checks_computed_alone() {
+        for kind in 0..10 {
+            for (seed, n) in [
+                (1u64, 20usize),
+                (2, 21),
+                (3, 57),
+                (4, 500),
+                (5, 2000),
+                (6, 20_000),
+            ] {
+                let x = series(seed * 31 + kind as u64, n, kind);
+                for cfg in [
+                    DiagnosticsConfig::default(),
+                    DiagnosticsConfig {
+                        fitted_params: 3,
+                        acf_lags: Some(30),
+                        segments: 7,
+                        ..Default::default()
+                    },
+                    DiagnosticsConfig {
+                        ljung_box_lags: Some(4),
+                        acf_lags: Some(2),
+                        ..Default::default()
+                    },
+                ] {
+                    let got = diagnose(&x, &cfg);
+                    let want = reference::diagnose(&x, &cfg);
+                    // Debug prints every f64 so that it reads back to the same bits
+                    assert_eq!(
+                        format!("{got:?}"),
+                        format!("{want:?}"),
+                        "kind {kind}, n {n}"
+                    );
+                }
+                assert_eq!(
+                    format!("{:?}", acf(&x, 50)),
+                    format!("{:?}", reference::acf(&x, 50))
+                );
+                assert_eq!(
+                    format!("{:?}", jarque_bera(&x)),
+                    format!("{:?}", reference::jarque_bera(&x))
+                );
+                assert_eq!(
+                    format!("{:?}", cusum_of_squares(&x)),
+                    format!("{:?}", reference::cusum_of_squares(&x))
+                );
+            }
+        }
     }
 
     #[test]
