@@ -189,7 +189,7 @@ fn lock_step_fails_where_a_lane_fails() {
         allow_unstable: true,
         ..Default::default()
     };
-    let loops = vec![
+    let loops = [
         mlv_loop(MlvVariant::Paper, 0, ClosedLoopConfig::default()),
         mlv_loop(MlvVariant::Paper, 1, wild.clone()),
     ];
