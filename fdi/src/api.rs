@@ -992,11 +992,12 @@ mod tests {
         assert!(exp.calibration.is_some(), "the short scenario calibrates");
         let c = Control::new();
         c.cancel();
-        let e = crate::calibration::calibrate_with(&exp, &Progress::new(true), &c).unwrap_err();
+        let e =
+            crate::calibration::calibrate_with(&exp, &Progress::new(true), &c, false).unwrap_err();
         assert!(is_cancelled(&e), "{e}");
         // Not cancelled: thresholds, and the calibration samples are not counted as the caller's.
         let c = Control::new();
-        let t = crate::calibration::calibrate_with(&exp, &Progress::new(true), &c).unwrap();
+        let t = crate::calibration::calibrate_with(&exp, &Progress::new(true), &c, false).unwrap();
         assert!(t.is_some());
         assert_eq!(c.samples(), 0);
     }

@@ -46,15 +46,21 @@ pub fn nominal_bank(exp: &Experiment) -> Vec<BankEntry> {
 /// does not depend on the thread count: calibrators merge exactly). `None` when the experiment asks
 /// for no calibration.
 pub fn calibrate(exp: &Experiment, progress: &Progress) -> Result<Option<Vec<Bounds>>, AppError> {
-    calibrate_with(exp, progress, &crate::api::Control::new())
+    calibrate_with(exp, progress, &crate::api::Control::new(), false)
 }
 
 /// [`calibrate`] that `control` can cancel: checked at the start of every calibration run (its
 /// samples are not counted: a caller's progress counts the study's or the run's own samples).
+///
+/// With `lanes` the runs go in groups of [`crate::lanes::WIDTH`] through the lock-step lanes
+/// engine where the model choice has a lock-step form, and through the scalar engine otherwise
+/// (and for a group that leaves lock-step) — the same thresholds either way: each lane's
+/// statistics are its scalar run's, and calibrators merge exactly.
 pub fn calibrate_with(
     exp: &Experiment,
     progress: &Progress,
     control: &crate::api::Control,
+    lanes: bool,
 ) -> Result<Option<Vec<Bounds>>, AppError> {
     let Some(plan) = exp.calibration else {
         return Ok(None);
@@ -67,23 +73,82 @@ pub fn calibrate_with(
             .map(|_| Calibrator::new(SketchConfig::default()).map_err(AppError::from))
             .collect()
     };
-    let merged = (0..runs)
-        .into_par_iter()
-        .map(|i| -> Result<Vec<Calibrator>, AppError> {
-            let mut col = CalibrationCollector::new(exp.monitor_start, fresh()?);
-            let go = |col: &mut CalibrationCollector| -> Result<(), AppError> {
-                control.check()?;
-                let mut det = exp.factory.make(&bank)?;
-                let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
-                det.run(&mut src, exp.steps, &mut [col])
+    let scalar_run = |i: u64| -> Result<Vec<Calibrator>, AppError> {
+        let mut col = CalibrationCollector::new(exp.monitor_start, fresh()?);
+        let go = |col: &mut CalibrationCollector| -> Result<(), AppError> {
+            control.check()?;
+            let mut det = exp.factory.make(&bank)?;
+            let mut src = SimSource::new(exp, i, RunKind::Calibration)?;
+            det.run(&mut src, exp.steps, &mut [col])
+        };
+        go(&mut col).map_err(|e| {
+            exp.blame_numerics(e)
+                .in_run(i, RunKind::Calibration, exp.seed)
+        })?;
+        col.finish_run();
+        bar.inc(1);
+        Ok(col.calibrators)
+    };
+    // A group in lock-step, or `None` (no lock-step form, cancelled, or it left lock-step: the
+    // caller runs it scalar, which gives the scalar results or the scalar error with its run).
+    let lane_group = |group: &[u64]| -> Result<Option<Vec<Vec<Calibrator>>>, AppError> {
+        if control.check().is_err() {
+            return Ok(None);
+        }
+        let Ok(Some(mut det)) = exp.factory.make_group(&bank) else {
+            return Ok(None);
+        };
+        let mut srcs = Vec::with_capacity(group.len());
+        for &i in group {
+            match SimSource::new(exp, i, RunKind::Calibration) {
+                Ok(s) => srcs.push(s),
+                Err(_) => return Ok(None),
+            }
+        }
+        let mut src = SimSource::into_lanes(srcs);
+        let mut cols = group
+            .iter()
+            .map(|_| Ok(CalibrationCollector::new(exp.monitor_start, fresh()?)))
+            .collect::<Result<Vec<_>, AppError>>()?;
+        {
+            let mut obs: Vec<Vec<&mut dyn Observer>> = cols
+                .iter_mut()
+                .map(|c| vec![c as &mut dyn Observer])
+                .collect();
+            if det.run(&mut *src, exp.steps, &mut obs).is_err() {
+                return Ok(None);
+            }
+        }
+        Ok(Some(
+            cols.into_iter()
+                .map(|mut c| {
+                    c.finish_run();
+                    bar.inc(1);
+                    c.calibrators
+                })
+                .collect(),
+        ))
+    };
+    let indices: Vec<u64> = (0..runs).collect();
+    let width = if lanes { crate::lanes::WIDTH } else { 1 };
+    let merged = indices
+        .par_chunks(width)
+        .map(|group| -> Result<Vec<Calibrator>, AppError> {
+            let parts = match lanes.then(|| lane_group(group)).transpose()?.flatten() {
+                Some(parts) => parts,
+                None => group
+                    .iter()
+                    .map(|&i| scalar_run(i))
+                    .collect::<Result<_, _>>()?,
             };
-            go(&mut col).map_err(|e| {
-                exp.blame_numerics(e)
-                    .in_run(i, RunKind::Calibration, exp.seed)
-            })?;
-            col.finish_run();
-            bar.inc(1);
-            Ok(col.calibrators)
+            let mut it = parts.into_iter();
+            let mut a = it.next().unwrap_or_default();
+            for b in it {
+                for (x, y) in a.iter_mut().zip(&b) {
+                    x.merge(y)?;
+                }
+            }
+            Ok(a)
         })
         .try_reduce(Vec::new, |mut a, b| {
             if a.is_empty() {

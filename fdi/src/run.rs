@@ -152,7 +152,7 @@ pub fn run_observed<S: Observer>(
     })
     .transpose()?;
     let cal = if simulated {
-        calibrate_with(exp, &progress, control)?
+        calibrate_with(exp, &progress, control, false)?
     } else {
         segment.as_ref().map(|(_, c)| c.bounds.clone())
     };

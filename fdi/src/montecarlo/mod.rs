@@ -462,7 +462,12 @@ fn simulate_point(
     control: &Control,
 ) -> Result<PointResult, AppError> {
     let n = exp.tests.len();
-    let cal = calibrate_with(exp, &Progress::new(true), control)?;
+    let cal = calibrate_with(
+        exp,
+        &Progress::new(true),
+        control,
+        opts.engine == Engine::Lanes,
+    )?;
     let (bank, twins) = bank_with_calibration(exp, cal.as_deref());
     let names: Vec<String> = exp.factory.make(&bank)?.test_names()[..n].to_vec();
     let info = exp.info().clone();
