@@ -31,7 +31,7 @@ use sha2::{Digest, Sha256};
 
 use crate::api::Control;
 use crate::calibration::{bank_with_calibration, calibrate_with};
-use crate::detector::Observer;
+use crate::detector::{Observer, Sample, StepView};
 use crate::error::AppError;
 use crate::experiment::Experiment;
 use crate::observe::{DetectionTracker, ResidualKeeper, ScoreTracker, WindowMeans};
@@ -342,20 +342,23 @@ impl<'a> PointCtx<'a> {
     }
 }
 
-impl RunObs<'_> {
-    fn observers(&mut self) -> Vec<&mut dyn Observer> {
-        let mut obs: Vec<&mut dyn Observer> = vec![
-            &mut self.tracker,
-            &mut self.means,
-            &mut self.scores,
-            &mut self.ctl,
-        ];
+/// A run's observers as one: each sample calls them in this order through static calls (one
+/// virtual call per run sample instead of one per observer).
+impl Observer for RunObs<'_> {
+    #[inline]
+    fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        self.tracker.on_step(s, v)?;
+        self.means.on_step(s, v)?;
+        self.scores.on_step(s, v)?;
+        self.ctl.on_step(s, v)?;
         if let Some(k) = self.keeper.as_mut() {
-            obs.push(k);
+            k.on_step(s, v)?;
         }
-        obs
+        Ok(())
     }
+}
 
+impl RunObs<'_> {
     /// The run's row; `physical_of` maps a θ (f64 values) through the run's structure.
     fn finish(self, ctx: &PointCtx<'_>, physical_of: &PhysicalOf<'_>, overflows: u64) -> RunRow {
         let (dt, whiten, n_model, n_phys) = (ctx.dt, ctx.whiten, ctx.n_model, ctx.n_phys);
@@ -439,7 +442,10 @@ fn lane_group(
     let plants = src.plants_in_lock_step();
     let mut runs: Vec<RunObs<'_>> = group.iter().map(|&(i, kind)| ctx.start(i, kind)).collect();
     {
-        let mut obs: Vec<Vec<&mut dyn Observer>> = runs.iter_mut().map(|r| r.observers()).collect();
+        let mut obs: Vec<Vec<&mut dyn Observer>> = runs
+            .iter_mut()
+            .map(|r| vec![r as &mut dyn Observer])
+            .collect();
         if det.run(&mut *src, ctx.steps, &mut obs).is_err() {
             return Ok(None);
         }
@@ -519,7 +525,7 @@ fn simulate_point(
             let mut det = exp.factory.make(&bank)?;
             let mut src = SimSource::new(exp, i, kind)?;
             let mut run = ctx.start(i, kind);
-            det.run(&mut src, steps, &mut run.observers())?;
+            det.run(&mut src, steps, &mut [&mut run])?;
             let row = run.finish(&ctx, &|th| det.physical_of(th), det.counters().overflows);
             bar.inc(1);
             Ok(row)
