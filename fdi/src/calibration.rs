@@ -141,24 +141,9 @@ pub fn calibrate_with(
                     .map(|&i| scalar_run(i))
                     .collect::<Result<_, _>>()?,
             };
-            let mut it = parts.into_iter();
-            let mut a = it.next().unwrap_or_default();
-            for b in it {
-                for (x, y) in a.iter_mut().zip(&b) {
-                    x.merge(y)?;
-                }
-            }
-            Ok(a)
+            parts.into_iter().try_fold(Vec::new(), merge)
         })
-        .try_reduce(Vec::new, |mut a, b| {
-            if a.is_empty() {
-                return Ok(b);
-            }
-            for (x, y) in a.iter_mut().zip(&b) {
-                x.merge(y)?;
-            }
-            Ok(a)
-        })?;
+        .try_reduce(Vec::new, merge)?;
     bar.finish_and_clear();
     let target = plan.target();
     let bounds = exp
@@ -174,6 +159,18 @@ pub fn calibrate_with(
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok(Some(bounds))
+}
+
+/// Calibrators of two sets of runs, test by test (exact: the result does not depend on the order);
+/// an empty side is no runs yet.
+fn merge(mut a: Vec<Calibrator>, b: Vec<Calibrator>) -> Result<Vec<Calibrator>, AppError> {
+    if a.is_empty() {
+        return Ok(b);
+    }
+    for (x, y) in a.iter_mut().zip(&b) {
+        x.merge(y)?;
+    }
+    Ok(a)
 }
 
 /// The bank (nominal tests first) and how each nominal test's calibrated threshold is evaluated.

@@ -217,26 +217,7 @@ impl<P: PhysicalPlant + 'static> Plant for ClosedLoop<P> {
         y: &mut [f64],
         rng: &mut dyn rand::Rng,
     ) -> Result<(), FdiError> {
-        if u.is_empty() || u.len() > self.pu.len() {
-            return Err(FdiError::DimensionMismatch {
-                what: "closed-loop inputs [w, …]",
-                expected: self.pu.len(),
-                found: u.len(),
-            });
-        }
-        if y.len() != N_OUTPUTS {
-            return Err(FdiError::DimensionMismatch {
-                what: "closed-loop outputs",
-                expected: N_OUTPUTS,
-                found: y.len(),
-            });
-        }
-        if !u.iter().all(|v| v.is_finite()) {
-            return Err(FdiError::NonFinite {
-                what: "closed-loop input",
-                step: k,
-            });
-        }
+        check_step(k, u, u.len(), self.pu.len(), y.len())?;
         self.plant.output(&mut self.py);
         let truth = self.py[0];
         let current = self.py[1];
@@ -314,6 +295,32 @@ impl<P: PhysicalPlant + 'static> Plant for ClosedLoop<P> {
     }
 }
 
+/// The argument checks of a closed-loop step, scalar or in lock-step: one loop's `n_u` inputs
+/// (1 ≤ n_u ≤ `n_pu`, the plant's inputs) and `n_y` outputs ([`N_OUTPUTS`]), every input finite.
+fn check_step(k: u64, u: &[f64], n_u: usize, n_pu: usize, n_y: usize) -> Result<(), FdiError> {
+    if n_u == 0 || n_u > n_pu {
+        return Err(FdiError::DimensionMismatch {
+            what: "closed-loop inputs [w, …]",
+            expected: n_pu,
+            found: n_u,
+        });
+    }
+    if n_y != N_OUTPUTS {
+        return Err(FdiError::DimensionMismatch {
+            what: "closed-loop outputs",
+            expected: N_OUTPUTS,
+            found: n_y,
+        });
+    }
+    if !u.iter().all(|v| v.is_finite()) {
+        return Err(FdiError::NonFinite {
+            what: "closed-loop input",
+            step: k,
+        });
+    }
+    Ok(())
+}
+
 /// One f64 lane per loop.
 type Lane = Lanes<f64, MAX_LANES>;
 
@@ -350,26 +357,15 @@ impl LanePlant for ClosedLoopLanes {
     ) -> Result<(), FdiError> {
         let width = self.meas.len();
         let m = u.len() / width;
-        if m == 0 || m > self.n_pu || m * width != u.len() {
-            return Err(FdiError::DimensionMismatch {
-                what: "closed-loop inputs [w, …]",
-                expected: self.n_pu,
-                found: m,
-            });
-        }
-        if y.len() != N_OUTPUTS * width {
-            return Err(FdiError::DimensionMismatch {
-                what: "closed-loop outputs",
-                expected: N_OUTPUTS,
-                found: y.len() / width,
-            });
-        }
-        if !u.iter().all(|v| v.is_finite()) {
-            return Err(FdiError::NonFinite {
-                what: "closed-loop input",
-                step: k,
-            });
-        }
+        // Lane-major slices: one lane's counts (a remainder is a mismatch too).
+        let whole = |n: usize| {
+            if n.is_multiple_of(width) {
+                n / width
+            } else {
+                usize::MAX
+            }
+        };
+        check_step(k, u, whole(u.len()), self.n_pu, whole(y.len()))?;
         self.phys.output(&mut self.py);
         let (mut yc, mut cur, mut w) = (Lane::splat(0.0), Lane::splat(0.0), Lane::splat(0.0));
         for (l, meas) in self.meas.iter_mut().enumerate() {

@@ -220,11 +220,10 @@ fn no_lock_step_form_where_the_lanes_differ() {
             allow_unstable: true,
             ..cfg()
         },
-    );
-    if let Ok(motor) = motor {
-        assert!(p.lanes(&[&motor]).is_none());
-        assert!(motor.lanes(&[]).is_none());
-    }
+    )
+    .expect("the DC motor in the reference loop (stability check off)");
+    assert!(p.lanes(&[&motor]).is_none());
+    assert!(motor.lanes(&[]).is_none());
     let five: Vec<ClosedLoop<Mlv>> = (0..5)
         .map(|l| mlv_loop(MlvVariant::Paper, l, cfg()))
         .collect();
