@@ -324,6 +324,21 @@ fn check_step(k: u64, u: &[f64], n_u: usize, n_pu: usize, n_y: usize) -> Result<
 /// One f64 lane per loop.
 type Lane = Lanes<f64, MAX_LANES>;
 
+/// One lane's share `n / width` of a lane-major slice of `n` values, or `usize::MAX` (a mismatch)
+/// if `width` does not divide `n`. The widths a group has are divisions by constants, not the
+/// 64-bit division (tens of cycles) that a per-sample `n / width` was.
+#[inline(always)]
+fn per_lane(n: usize, width: usize) -> usize {
+    let q = match width {
+        1 => n,
+        2 => n / 2,
+        3 => n / 3,
+        4 => n / 4,
+        _ => n / width.max(1),
+    };
+    if q * width == n { q } else { usize::MAX }
+}
+
 /// Up to [`MAX_LANES`] closed loops of one controller in lock-step ([`ClosedLoop`]'s
 /// [`Plant::lanes`]): the controller runs in lane registers through the one kernel
 /// [`PidController::step`] and the physics through its own lane form; each lane keeps its own
@@ -356,16 +371,9 @@ impl LanePlant for ClosedLoopLanes {
         rngs: &mut dyn LaneRngs,
     ) -> Result<(), FdiError> {
         let width = self.meas.len();
-        let m = u.len() / width;
         // Lane-major slices: one lane's counts (a remainder is a mismatch too).
-        let whole = |n: usize| {
-            if n.is_multiple_of(width) {
-                n / width
-            } else {
-                usize::MAX
-            }
-        };
-        check_step(k, u, whole(u.len()), self.n_pu, whole(y.len()))?;
+        let m = per_lane(u.len(), width);
+        check_step(k, u, m, self.n_pu, per_lane(y.len(), width))?;
         self.phys.output(&mut self.py);
         let (mut yc, mut cur, mut w) = (Lane::splat(0.0), Lane::splat(0.0), Lane::splat(0.0));
         for (l, meas) in self.meas.iter_mut().enumerate() {

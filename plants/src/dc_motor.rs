@@ -51,7 +51,7 @@ use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderCon
 use fdi_traits::{FaultSchedule, FdiError, Form, PhysicalMap, Real};
 use nalgebra::{DMatrix, Matrix2, Vector2};
 
-use crate::faults::ParameterFaults;
+use crate::faults::{FactorCache, ParameterFaults};
 use crate::lti::DiscreteLti;
 use crate::plant::{LinearModel, PhysicalPlant};
 
@@ -164,7 +164,8 @@ pub struct DcMotor {
     pf: ParameterFaults<2>,
     x: Vector2<f64>,
     lti: DiscreteLti<2, 2>,
-    cached: [f64; 2],
+    /// The factors `lti` was discretised for.
+    cached: FactorCache<2>,
 }
 
 impl DcMotor {
@@ -185,7 +186,7 @@ impl DcMotor {
             pf,
             x: Vector2::zeros(),
             lti,
-            cached: [1.0, 1.0],
+            cached: FactorCache::default(),
         })
     }
 
@@ -243,13 +244,12 @@ impl PhysicalPlant for DcMotor {
                 step: k,
             });
         }
-        if !self.pf.is_empty() {
-            let f = self.pf.factors(k);
-            if f != self.cached {
-                let (a, b) = continuous(&self.cfg.params, f);
-                self.lti = DiscreteLti::from_continuous(&a, &b, self.cfg.dt)?;
-                self.cached = f;
-            }
+        if !self.pf.is_empty()
+            && let Some(f) = self.pf.refresh(k, &mut self.cached)
+        {
+            let (a, b) = continuous(&self.cfg.params, f);
+            self.lti = DiscreteLti::from_continuous(&a, &b, self.cfg.dt)?;
+            self.pf.commit(k, f, &mut self.cached);
         }
         self.x = self.lti.step(&self.x, &uv);
         Ok(())

@@ -71,7 +71,7 @@ use core::any::Any;
 use fdi_traits::{FaultSchedule, FdiError, LaneRngs, Lanes};
 use nalgebra::{DMatrix, Matrix3, Matrix3x2, Vector2, Vector3};
 
-use crate::faults::ParameterFaults;
+use crate::faults::{FactorCache, ParameterFaults};
 use crate::integrate::rk4;
 use crate::lti::{DiscreteLti, lti_step};
 use crate::plant::{LanePhysical, LinearModel, MAX_LANES, PhysicalPlant};
@@ -274,7 +274,8 @@ pub struct Mlv {
     /// Linear variants: deviation state [Δz, Δz', Δi]; nonlinear: absolute [z, z', i].
     x: Vector3<f64>,
     lti: DiscreteLti<3, 2>,
-    cached: [f64; 2],
+    /// The factors `lti` was discretised for.
+    cached: FactorCache<2>,
     /// Nonlinear constants K and F0.
     k_mag: f64,
     f0: f64,
@@ -308,7 +309,7 @@ impl Mlv {
             cfg,
             pf,
             x: Vector3::zeros(),
-            cached: [1.0, 1.0],
+            cached: FactorCache::default(),
             k_mag,
             f0,
         };
@@ -474,13 +475,13 @@ impl PhysicalPlant for Mlv {
                 step: k,
             });
         }
-        let factors = if self.pf.is_empty() {
-            [1.0, 1.0]
-        } else {
-            self.pf.factors(k)
-        };
         match self.cfg.variant {
             MlvVariant::Nonlinear => {
+                let factors = if self.pf.is_empty() {
+                    [1.0, 1.0]
+                } else {
+                    self.pf.factors(k)
+                };
                 let v = self.v0(factors) + dv;
                 let next = rk4(&self.x, self.cfg.dt, self.cfg.nsub, |x| {
                     self.nonlinear_rhs(x, v, fd, factors)
@@ -498,9 +499,9 @@ impl PhysicalPlant for Mlv {
                 self.x = next;
             }
             _ => {
-                if factors != self.cached {
+                if let Some(factors) = self.pf.refresh(k, &mut self.cached) {
                     self.lti = self.discrete(factors)?;
-                    self.cached = factors;
+                    self.pf.commit(k, factors, &mut self.cached);
                 }
                 let next = self.lti.step(&self.x, &Vector2::new(dv, fd));
                 if !next.iter().all(|x| x.is_finite()) {
@@ -640,10 +641,9 @@ impl LanePhysical for MlvLanes {
             if p.pf.is_empty() {
                 continue;
             }
-            let factors = p.pf.factors(k);
-            if factors != p.cached {
+            if let Some(factors) = p.pf.refresh(k, &mut p.cached) {
                 p.lti = p.discrete(factors)?;
-                p.cached = factors;
+                p.pf.commit(k, factors, &mut p.cached);
                 for i in 0..3 {
                     for j in 0..3 {
                         self.phi[i][j].0[l] = p.lti.phi[(i, j)];
