@@ -3,7 +3,7 @@
 
 use alloc::format;
 
-use fdi_traits::{Bounds, Decision, FdiError, Observation, Real};
+use fdi_traits::{Arith, Bounds, Decision, FdiError, Lanes, Observation, Real};
 
 /// Which deviations of the statistic count as faults when the threshold is nominal.
 ///
@@ -489,6 +489,19 @@ impl<T: Real> ResidualFront<T> {
         self.st
     }
 
+    /// The standardisation, if this front end is steady: raw residual input, the reference
+    /// known, the standardisation set and no invalid samples pending. Then [`ResidualFront::next`]
+    /// of an observation with a finite residual e is exactly `Next::Residual { r: st.apply(e), raw:
+    /// e }` and changes no state — which lets a lock-step test standardise several front ends'
+    /// residuals at once (`window_lanes`).
+    pub(crate) fn steady(&self) -> Option<Standardise<T>> {
+        (self.input == ResidualInput::Raw
+            && self.stats.is_some()
+            && self.st.is_set()
+            && self.nan.run == 0)
+            .then_some(self.st)
+    }
+
     /// Processes one observation: the standardised residual of a usable monitoring sample, or the
     /// decision to return (see [`Next`]).
     #[inline(always)]
@@ -580,16 +593,36 @@ impl<T: Real> Standardise<T> {
             ok: ok && (1.0 / scale).is_finite(),
         }
     }
+}
+
+impl<A: Arith> Standardise<A> {
     /// True when the constants are usable.
     #[inline(always)]
     pub fn is_set(&self) -> bool {
         self.ok
     }
 
-    /// (ε − shift)/scale.
+    /// (ε − shift)/scale, as (ε − shift)·(1/scale): for a scalar, or lane by lane for lanes
+    /// ([`Standardise::lanes`]) — the same operations either way.
     #[inline(always)]
-    pub fn apply(&self, e: T) -> T {
+    pub fn apply(&self, e: A) -> A {
         (e - self.shift) * self.inv_scale
+    }
+}
+
+impl<T: Real> Standardise<T> {
+    /// The standardisations `st[l]` as one over lanes (lane l: `st[l]`; lanes past `st.len()`
+    /// repeat `st[0]`), set iff every one is. `None` for an empty `st` or more than `W`.
+    pub fn lanes<const W: usize>(st: &[Standardise<T>]) -> Option<Standardise<Lanes<T, W>>> {
+        if st.is_empty() || st.len() > W {
+            return None;
+        }
+        let at = |l: usize| st[if l < st.len() { l } else { 0 }];
+        Some(Standardise {
+            shift: Lanes(core::array::from_fn(|l| at(l).shift)),
+            inv_scale: Lanes(core::array::from_fn(|l| at(l).inv_scale)),
+            ok: st.iter().all(|s| s.ok),
+        })
     }
 }
 

@@ -2,7 +2,11 @@
 //! [`LANES`] runs' copies of one test advanced together.
 //!
 //! Each lane keeps its own front end (reference estimation, standardisation, NaN guard: the scalar
-//! code, per lane) and the lanes share one window of [`Lanes`] — the ring, the running sums and
+//! code, per lane) until every lane's front end is steady ([`ResidualFront::steady`]: reference
+//! known, no invalid samples pending); from then on a sample whose residuals are all finite is
+//! standardised in lock-step by the same [`Standardise::apply`] over [`Lanes`] (exactly what each
+//! front end would return, and it would change no state), any other sample goes through the front
+//! ends again. The lanes share one window of [`Lanes`] — the ring, the running sums and
 //! their re-basing ([`WindowSums`] over [`Arith`](fdi_traits::Arith)), so lane `l`'s sums are bit
 //! for bit those of its own test. The statistic of each lane is then the test's own
 //! [`WindowStat::decide`]. While every lane's front end delivers a residual, or none does, the
@@ -16,7 +20,9 @@ use alloc::vec::Vec;
 
 use fdi_traits::{Decision, LaneTest, Lanes, Mask, Observation, Real, ResidualTest};
 
-use crate::common::Next;
+#[cfg(doc)]
+use crate::common::ResidualFront;
+use crate::common::{Next, Standardise};
 use crate::ring::WindowSums;
 use crate::window::{WindowStat, window_tail, window_update};
 
@@ -31,6 +37,8 @@ struct WindowLanes<T: Real, X> {
     win: WindowSums<Lanes<T, LANES>>,
     /// The lanes have parted: each lane runs its own test.
     apart: bool,
+    /// Every lane's front end is steady: their standardisations as one (module docs).
+    steady: Option<Standardise<Lanes<T, LANES>>>,
 }
 
 /// The lock-step form of `first` and `others` (all of type `X`, at most [`LANES`] in all), or
@@ -53,7 +61,12 @@ pub(crate) fn lanes_of<T: Real, X: WindowStat<T>>(
         Some(w) => (w, false),
         None => (WindowSums::new(1), true),
     };
-    Some(Box::new(WindowLanes { tests, win, apart }))
+    Some(Box::new(WindowLanes {
+        tests,
+        win,
+        apart,
+        steady: None,
+    }))
 }
 
 impl<T: Real, X: WindowStat<T>> LaneTest<T> for WindowLanes<T, X> {
@@ -65,44 +78,66 @@ impl<T: Real, X: WindowStat<T>> LaneTest<T> for WindowLanes<T, X> {
             }
             return;
         }
-        let mut r = Lanes([T::zero(); LANES]);
-        let mut pushed: Mask = 0;
-        for (l, ((t, o), d)) in self
-            .tests
-            .iter_mut()
-            .zip(obs)
-            .zip(out.iter_mut())
-            .enumerate()
-        {
-            match t.parts().0.next(o) {
-                Next::Residual { r: x, .. } => {
-                    r.0[l] = x;
-                    pushed |= 1 << l;
-                }
-                Next::Return(dec) => *d = dec,
-            }
-        }
         let n = self.tests.len();
-        if pushed == 0 {
-            return;
-        }
-        if pushed != (1 << n) - 1 {
-            // The lanes part here: each lane's window becomes its own, and the lanes that have a
-            // residual finish this sample with their own test.
-            for (l, t) in self.tests.iter_mut().enumerate() {
-                *t.parts().1 = self.win.lane(l);
-            }
-            self.apart = true;
-            for (l, (t, d)) in self.tests.iter_mut().zip(out.iter_mut()).enumerate() {
-                if pushed >> l & 1 != 0 {
-                    *d = window_tail(t, r.0[l]);
+        // Lanes past `n` repeat lane 0 (its residual and its standardisation).
+        let e = Lanes(core::array::from_fn(|l| {
+            obs[if l < n { l } else { 0 }].innovation.error
+        }));
+        let all: Mask = (1 << LANES) - 1;
+        let r = match self.steady {
+            Some(st) if st.is_set() && e.finite_mask() == all => st.apply(e),
+            _ => {
+                self.steady = None;
+                let mut r = Lanes([T::zero(); LANES]);
+                let mut pushed: Mask = 0;
+                for (l, ((t, o), d)) in self
+                    .tests
+                    .iter_mut()
+                    .zip(obs)
+                    .zip(out.iter_mut())
+                    .enumerate()
+                {
+                    match t.parts().0.next(o) {
+                        Next::Residual { r: x, .. } => {
+                            r.0[l] = x;
+                            pushed |= 1 << l;
+                        }
+                        Next::Return(dec) => *d = dec,
+                    }
                 }
+                if pushed == 0 {
+                    return;
+                }
+                if pushed != (1 << n) - 1 {
+                    // The lanes part here: each lane's window becomes its own, and the lanes that
+                    // have a residual finish this sample with their own test.
+                    for (l, t) in self.tests.iter_mut().enumerate() {
+                        *t.parts().1 = self.win.lane(l);
+                    }
+                    self.apart = true;
+                    for (l, (t, d)) in self.tests.iter_mut().zip(out.iter_mut()).enumerate() {
+                        if pushed >> l & 1 != 0 {
+                            *d = window_tail(t, r.0[l]);
+                        }
+                    }
+                    return;
+                }
+                for l in n..LANES {
+                    r.0[l] = r.0[0];
+                }
+                // From the next sample on, lock-step standardisation if every front end is steady.
+                let mut st = [Standardise::unset(); LANES];
+                let mut steady = true;
+                for (s, t) in st.iter_mut().zip(self.tests.iter_mut()) {
+                    match t.parts().0.steady() {
+                        Some(x) => *s = x,
+                        None => steady = false,
+                    }
+                }
+                self.steady = steady.then(|| Standardise::lanes(&st[..n])).flatten();
+                r
             }
-            return;
-        }
-        for l in n..LANES {
-            r.0[l] = r.0[0];
-        }
+        };
         self.win.push(r);
         if !self.win.full() {
             out[..n].fill(Decision::Warmup);
@@ -227,15 +262,32 @@ mod tests {
                         .unwrap(),
                     )
                 }),
+                // A NaN run pending (AlarmAfter counts it) when the lock-step front end resumes.
+                Box::new(|| {
+                    Box::new(
+                        ChiSquare::<T>::new(ChiSquareConfig {
+                            window: 30,
+                            reference: reference(),
+                            nan: NanPolicy::AlarmAfter(3),
+                            ..Default::default()
+                        })
+                        .unwrap(),
+                    )
+                }),
             ]
         }
         let none = |_: usize, _: u64| false;
         // lane 1 misses samples 700..703 (the lanes part there), lane 3 one in the reference
         let gaps = |l: usize, k: u64| (l == 1 && (700..703).contains(&k)) || (l == 3 && k == 120);
+        // every lane misses 800..806 and 900 (the lanes stay together; the lock-step front end
+        // stops there and resumes), and lane 2 misses 1000 later (the lanes part there)
+        let together =
+            |l: usize, k: u64| (800..806).contains(&k) || k == 900 || (l == 2 && k == 1000);
         for lanes in 1..=LANES {
             for m in makers::<f64>() {
                 assert!(!same_as_scalar(&*m, lanes, &none));
                 assert_eq!(same_as_scalar(&*m, lanes, &gaps), lanes > 1);
+                assert!(same_as_scalar(&*m, lanes, &together));
             }
             for m in makers::<f32>() {
                 same_as_scalar(&*m, lanes, &gaps);
