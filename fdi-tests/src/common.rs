@@ -493,8 +493,8 @@ impl<T: Real> ResidualFront<T> {
     /// known, the standardisation set and no invalid samples pending. Then [`ResidualFront::next`]
     /// of an observation with a finite residual e is exactly `Next::Residual { r: st.apply(e), raw:
     /// e }` and changes no state — which lets a lock-step test standardise several front ends'
-    /// residuals at once (`window_lanes`).
-    pub(crate) fn steady(&self) -> Option<Standardise<T>> {
+    /// residuals at once (the window tests' lock-step form, with [`Standardise::lanes`]).
+    pub fn steady(&self) -> Option<Standardise<T>> {
         (self.input == ResidualInput::Raw
             && self.stats.is_some()
             && self.st.is_set()

@@ -156,6 +156,10 @@ pub struct ControlObserver<'a> {
 }
 
 impl Observer for ControlObserver<'_> {
+    fn decisions_until(&self) -> u64 {
+        0
+    }
+
     #[inline]
     fn on_step(&mut self, _s: &Sample, _v: &StepView<'_>) -> Result<(), AppError> {
         self.pending += 1;

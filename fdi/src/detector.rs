@@ -59,6 +59,9 @@ pub(crate) struct Post<T: Real> {
     /// Tests whose decisions the lock-step lanes engine writes itself (bit i: test i, through
     /// their [lock-step form](ResidualTest::lanes)); [`Post::finish`] does not update them.
     lane_decided: u64,
+    /// From this sample on no observer reads the decisions ([`Observer::decisions_until`]): the
+    /// tests are not updated and the view's `decisions` is empty.
+    pub(crate) until: u64,
 }
 
 impl<T: Real> Post<T> {
@@ -108,14 +111,17 @@ impl<T: Real> Post<T> {
             theta: theta.as_slice(),
             covariance: cov.map(|c| c.as_slice()),
         };
-        for (i, (t, d)) in self
-            .tests
-            .iter_mut()
-            .zip(self.decisions.iter_mut())
-            .enumerate()
-        {
-            if self.lane_decided.checked_shr(i as u32).unwrap_or(0) & 1 == 0 {
-                *d = t.update(&obs);
+        let live = k < self.until;
+        if live {
+            for (i, (t, d)) in self
+                .tests
+                .iter_mut()
+                .zip(self.decisions.iter_mut())
+                .enumerate()
+            {
+                if self.lane_decided.checked_shr(i as u32).unwrap_or(0) & 1 == 0 {
+                    *d = t.update(&obs);
+                }
             }
         }
         model.model_parameters(theta, &mut self.model_params);
@@ -127,7 +133,7 @@ impl<T: Real> Post<T> {
             phi: &self.phi64,
             theta: &self.theta64,
             model: &self.model_params,
-            decisions: &self.decisions,
+            decisions: if live { &self.decisions } else { &[] },
         }
     }
 }
@@ -148,7 +154,8 @@ pub struct StepView<'a> {
     pub theta: &'a [f64],
     /// Named model parameters after the update at k (structure's `model_names` order).
     pub model: &'a [f64],
-    /// Each test's decision at k (bank order).
+    /// Each test's decision at k (bank order); empty from the run's
+    /// [`Observer::decisions_until`] on.
     pub decisions: &'a [Decision],
 }
 
@@ -188,6 +195,7 @@ where
                 needs_cov,
                 y_scale: scale[1],
                 lane_decided: 0,
+                until: u64::MAX,
             },
             model,
             state,
@@ -414,6 +422,23 @@ impl<S: Source + ?Sized> Source for &mut S {
 pub trait Observer {
     /// Called after every sample.
     fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError>;
+
+    /// The first sample from which this observer no longer reads [`StepView::decisions`]
+    /// (default `u64::MAX`: it reads them at every sample; 0: never). From the largest value of a
+    /// run's observers on, the run's residual tests are not updated and `decisions` is empty —
+    /// nothing an observer reads changes (a fault run's scores end with the detection horizon).
+    fn decisions_until(&self) -> u64 {
+        u64::MAX
+    }
+}
+
+/// The largest [`Observer::decisions_until`] of `observers` (`u64::MAX` without observers).
+pub(crate) fn decisions_until(observers: &[&mut dyn Observer]) -> u64 {
+    observers
+        .iter()
+        .map(|o| o.decisions_until())
+        .max()
+        .unwrap_or(u64::MAX)
 }
 
 /// Runs `steps` samples from `src` through `det`, calling every observer after each sample.
@@ -428,14 +453,19 @@ where
     E: Estimator<T = M::T, Np = M::Np>,
     DefaultAllocator: ParamAlloc<M::Np>,
 {
-    for k in 0..steps {
-        let s = src.next(k)?;
-        let v = det.step_excited(k, s.u, s.y, s.w)?;
-        for o in observers.iter_mut() {
-            o.on_step(&s, &v)?;
+    det.post.until = decisions_until(observers);
+    let out = (|| {
+        for k in 0..steps {
+            let s = src.next(k)?;
+            let v = det.step_excited(k, s.u, s.y, s.w)?;
+            for o in observers.iter_mut() {
+                o.on_step(&s, &v)?;
+            }
         }
-    }
-    Ok(())
+        Ok(())
+    })();
+    det.post.until = u64::MAX;
+    out
 }
 
 /// The ADC boundary of a detector, the one for both engines: u(k) and y(k) divided by the

@@ -299,6 +299,14 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
             y: 0.0,
         }; WIDTH];
         let used_mask: u64 = (1 << used) - 1;
+        // Each lane's tests run while its observers read decisions; the lock-step tests while any
+        // lane's do ([`Observer::decisions_until`]).
+        let mut tests_until = 0;
+        for (det, lane_obs) in self.dets.iter_mut().zip(obs.iter()) {
+            let until = crate::detector::decisions_until(lane_obs);
+            det.lane_parts().2.until = until;
+            tests_until = tests_until.max(until);
+        }
         let k0 = self.k;
         for k in k0..k0 + steps {
             self.k = k + 1;
@@ -350,7 +358,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
                 .2
                 .needs_cov()
                 .then(|| core::array::from_fn(|l| SMatrix::from_fn(|i, j| p[j][i].0[src(l)])));
-            if !self.tests.is_empty() {
+            if !self.tests.is_empty() && k < tests_until {
                 let views: [Observation<'_, f64>; WIDTH] = core::array::from_fn(|l| Observation {
                     innovation: innov[l],
                     theta: th[l].as_slice(),

@@ -196,6 +196,10 @@ impl WindowMeans {
 }
 
 impl Observer for WindowMeans {
+    fn decisions_until(&self) -> u64 {
+        0
+    }
+
     /// Most samples lie in neither window: the test is all the work for them.
     #[inline]
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
@@ -279,6 +283,11 @@ impl DetectionTracker {
 }
 
 impl Observer for DetectionTracker {
+    /// The scores look at no decision from `fault + horizon` on.
+    fn decisions_until(&self) -> u64 {
+        self.end.unwrap_or(u64::MAX)
+    }
+
     /// What `RunScore::observe` of each test's decision and of [`Twin::decision`] gives, with the
     /// samples no score looks at (before `monitor_start`, from `fault + horizon` on) skipped as a
     /// whole, and a [`Twin::Bounds`] twin classified only when there is a statistic (its alarm is
@@ -336,6 +345,10 @@ impl ScoreTracker {
 }
 
 impl Observer for ScoreTracker {
+    fn decisions_until(&self) -> u64 {
+        self.to
+    }
+
     /// For each decision with a statistic, `max = exceedance(statistic, bounds)` when that is
     /// larger ([`ExceedanceHull::raise`]: the same maximum, bit for bit).
     #[inline]
@@ -498,6 +511,10 @@ impl ResidualKeeper {
 }
 
 impl Observer for ResidualKeeper {
+    fn decisions_until(&self) -> u64 {
+        0
+    }
+
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         let e = if v.missing { f64::NAN } else { v.eps };
         if v.k >= self.from && v.k < self.monitor_start {
@@ -620,27 +637,45 @@ mod tests {
             let (want, want_max) = reference(monitor, fault, horizon, &twins, window, &steps);
             let mut tracker = DetectionTracker::new(monitor, fault, horizon, twins.to_vec());
             let mut scores = ScoreTracker::new(window.0, window.1, 3);
+            // The same trackers handed no decisions from their `decisions_until` on (what the
+            // detector does once no observer reads them) must score the same.
+            let mut tracker_cut = tracker.clone();
+            let mut scores_cut = scores.clone();
+            let (t_until, s_until) = (tracker_cut.decisions_until(), scores_cut.decisions_until());
             let sample = Sample {
                 w: 0.0,
                 u: 0.0,
                 y: 0.0,
             };
+            let view = |k: usize, decisions| StepView {
+                k: k as u64,
+                missing: false,
+                eps: 0.0,
+                phi: &[],
+                theta: &[],
+                model: &[],
+                decisions,
+            };
             for (k, decisions) in steps.iter().enumerate() {
-                let view = StepView {
-                    k: k as u64,
-                    missing: false,
-                    eps: 0.0,
-                    phi: &[],
-                    theta: &[],
-                    model: &[],
-                    decisions,
+                tracker.on_step(&sample, &view(k, decisions)).unwrap();
+                scores.on_step(&sample, &view(k, decisions)).unwrap();
+                let cut = |until: u64| {
+                    if (k as u64) < until {
+                        &decisions[..]
+                    } else {
+                        &[]
+                    }
                 };
-                tracker.on_step(&sample, &view).unwrap();
-                scores.on_step(&sample, &view).unwrap();
+                tracker_cut
+                    .on_step(&sample, &view(k, cut(t_until)))
+                    .unwrap();
+                scores_cut.on_step(&sample, &view(k, cut(s_until))).unwrap();
             }
             assert_eq!(tracker.finish(), want, "case {case}");
+            assert_eq!(tracker_cut.finish(), want, "case {case}, decisions cut");
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&scores.max), bits(&want_max), "case {case}");
+            assert_eq!(bits(&scores_cut.max), bits(&want_max), "case {case}, cut");
         }
     }
 

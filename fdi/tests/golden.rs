@@ -89,3 +89,61 @@ fn reproduce_equals_the_golden_run_bit_for_bit() {
         "trajectory.csv differs"
     );
 }
+
+/// `fdi montecarlo` of the default scenario, and of the same with both faults weakened to 1.03
+/// (the largest score of a fault run then falls anywhere in its detection horizon), 10 + 10 runs and
+/// the calibration runs each, against the SHA-256 of the `runs.csv` written at 135e161 — before the
+/// fault runs' tests stopped at the end of the detection horizon (`Observer::decisions_until`), the
+/// plants skipped their fault schedule between events and the window tests standardised in
+/// lock-step: both engines, byte-identical.
+#[test]
+fn montecarlo_runs_equal_the_golden_study_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_fdi"))
+        .args(["scenario", "--print-default"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let weak = text.replace("\nfactor = 1.9\n", "\nfactor = 1.03\n");
+    assert_eq!(weak.matches("factor = 1.03").count(), 2);
+    let golden_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    for (name, text) in [("default", &text), ("weak", &weak)] {
+        check_study(dir.path(), name, text, &golden_dir);
+    }
+}
+
+/// Both engines' `runs.csv` of the study `text` against `montecarlo-<name>-runs10.sha256`.
+fn check_study(dir: &Path, name: &str, text: &str, golden_dir: &Path) {
+    let scenario = dir.join(format!("{name}.toml"));
+    std::fs::write(&scenario, text).unwrap();
+    let file = golden_dir.join(format!("montecarlo-{name}-runs10.sha256"));
+    let want = std::fs::read_to_string(file).unwrap();
+    for engine in ["scalar", "lanes"] {
+        let out = dir.join(format!("{name}-{engine}"));
+        let st = Command::new(env!("CARGO_BIN_EXE_fdi"))
+            .arg("montecarlo")
+            .arg(&scenario)
+            .args([
+                "--runs",
+                "10",
+                "--threads",
+                "2",
+                "--quiet",
+                "--engine",
+                engine,
+            ])
+            .arg("--out")
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(st.success(), "{name}, {engine}");
+        let bytes = std::fs::read(out.join("runs.csv")).unwrap();
+        let got = format!("{:x}", Sha256::digest(&bytes));
+        assert_eq!(
+            want.split_whitespace().next().unwrap(),
+            got,
+            "runs.csv of the {engine} engine differs from the golden study `{name}`"
+        );
+    }
+}

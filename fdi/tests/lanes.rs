@@ -93,7 +93,8 @@ fn same_files_plants(text: &str, runs: u64, expect_lock_step: bool, expect_plant
         let (l, csv_l, sum_l) = study(d.path(), text, runs, Engine::Lanes, threads).unwrap();
         assert!(csv_s == csv_l, "runs.csv differs ({threads} threads)");
         assert_eq!(sum_s, sum_l, "summary.json differs ({threads} threads)");
-        let groups = (2 * runs).div_ceil(fdi::lanes::WIDTH as u64);
+        // Fault runs and null runs are grouped apart (each kind's runs in groups of WIDTH).
+        let groups = 2 * runs.div_ceil(fdi::lanes::WIDTH as u64);
         let plants = if expect_plants { groups } else { 0 };
         if expect_lock_step {
             assert_eq!(

@@ -345,6 +345,17 @@ impl<'a> PointCtx<'a> {
 /// A run's observers as one: each sample calls them in this order through static calls (one
 /// virtual call per run sample instead of one per observer).
 impl Observer for RunObs<'_> {
+    /// Of the five, the detection and score trackers read decisions: a fault run's up to the end
+    /// of its detection horizon, a null run's to its end.
+    fn decisions_until(&self) -> u64 {
+        self.tracker
+            .decisions_until()
+            .max(self.scores.decisions_until())
+            .max(self.means.decisions_until())
+            .max(self.ctl.decisions_until())
+            .max(self.keeper.as_ref().map_or(0, |k| k.decisions_until()))
+    }
+
     #[inline]
     fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         self.tracker.on_step(s, v)?;
@@ -538,8 +549,15 @@ fn simulate_point(
             .map(scalar_run)
             .collect::<Result<_, _>>()?,
         Engine::Lanes => {
-            let groups: Vec<Vec<RunRow>> = indices
+            // Fault runs and null runs go in groups of their own: a fault run's tests stop at the
+            // end of its detection horizon (`Observer::decisions_until`), which a group can use
+            // only when every lane is a fault run. The rows are sorted below.
+            let (faults, nulls): (Vec<_>, Vec<_>) = indices
+                .iter()
+                .partition(|(_, kind)| *kind == RunKind::Fault);
+            let groups: Vec<Vec<RunRow>> = faults
                 .par_chunks(crate::lanes::WIDTH)
+                .chain(nulls.par_chunks(crate::lanes::WIDTH))
                 .map(|group| -> Result<Vec<RunRow>, AppError> {
                     if let Some((rows, plants)) = lane_group(&ctx, &bank, group)? {
                         lane_stats
