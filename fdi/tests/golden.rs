@@ -79,15 +79,18 @@ fn reproduce_equals_the_golden_run_bit_for_bit() {
         checked += 1;
     }
     assert!(checked > 80, "only {checked} fields compared");
-    let want =
-        std::fs::read_to_string(golden_dir.join("reproduce-seed1-trajectory.sha256")).unwrap();
-    let bytes = std::fs::read(out.join("trajectory.csv")).unwrap();
-    let got = format!("{:x}", Sha256::digest(&bytes));
-    assert_eq!(
-        want.split_whitespace().next().unwrap(),
-        got,
-        "trajectory.csv differs"
+    same_sha(
+        &golden_dir.join("reproduce-seed1-trajectory.sha256"),
+        &out.join("trajectory.csv"),
+        "trajectory.csv differs",
     );
+}
+
+/// The file `path` has the SHA-256 that the golden file `sha` starts with.
+fn same_sha(sha: &Path, path: &Path, what: &str) {
+    let want = std::fs::read_to_string(sha).unwrap();
+    let got = format!("{:x}", Sha256::digest(std::fs::read(path).unwrap()));
+    assert_eq!(want.split_whitespace().next().unwrap(), got, "{what}");
 }
 
 /// `fdi montecarlo` of the default scenario, and of the same with both faults weakened to 1.03
@@ -118,7 +121,6 @@ fn check_study(dir: &Path, name: &str, text: &str, golden_dir: &Path) {
     let scenario = dir.join(format!("{name}.toml"));
     std::fs::write(&scenario, text).unwrap();
     let file = golden_dir.join(format!("montecarlo-{name}-runs10.sha256"));
-    let want = std::fs::read_to_string(file).unwrap();
     for engine in ["scalar", "lanes"] {
         let out = dir.join(format!("{name}-{engine}"));
         let st = Command::new(env!("CARGO_BIN_EXE_fdi"))
@@ -138,12 +140,10 @@ fn check_study(dir: &Path, name: &str, text: &str, golden_dir: &Path) {
             .status()
             .unwrap();
         assert!(st.success(), "{name}, {engine}");
-        let bytes = std::fs::read(out.join("runs.csv")).unwrap();
-        let got = format!("{:x}", Sha256::digest(&bytes));
-        assert_eq!(
-            want.split_whitespace().next().unwrap(),
-            got,
-            "runs.csv of the {engine} engine differs from the golden study `{name}`"
+        same_sha(
+            &file,
+            &out.join("runs.csv"),
+            &format!("runs.csv of the {engine} engine differs from the golden study `{name}`"),
         );
     }
 }
