@@ -91,7 +91,7 @@ impl<const P: usize> ParameterFaults<P> {
 
     /// The first sample after `k` at which the factors may differ from `factors(k)`: every sample
     /// in `[k, steady_until(k))` has exactly the factors of `k` (`u64::MAX`: none after `k`
-    /// differs). Always `> k`.
+    /// differs). Always `> k`, except at `k = u64::MAX` (saturated: nothing is skipped there).
     ///
     /// Per event (the bound is the smallest over the events): before the onset, the onset; a step
     /// after its onset and a ramp past its length (activation exactly 1: the ramp's `elapsed/n` is
@@ -108,13 +108,13 @@ impl<const P: usize> ParameterFaults<P> {
                 match e.shape {
                     Shape::Step => u64::MAX,
                     Shape::Ramp { n } if elapsed as f64 >= n => u64::MAX,
-                    Shape::Ramp { .. } => k + 1,
+                    Shape::Ramp { .. } => k.saturating_add(1),
                     Shape::Intermittent { n_on, period } if elapsed < 1 << 52 => {
                         let r = elapsed as f64 % period;
                         let left = if r < n_on { n_on - r } else { period - r };
                         k.saturating_add((left as u64).max(1))
                     }
-                    Shape::Intermittent { .. } => k + 1,
+                    Shape::Intermittent { .. } => k.saturating_add(1),
                 }
             };
             until = until.min(bound);
@@ -309,6 +309,7 @@ mod tests {
                 for k in 0..400u64 {
                     let until = c.steady_until(k);
                     assert!(until > k, "{i},{j} k={k}");
+                    assert_eq!(c.steady_until(u64::MAX), u64::MAX, "{i},{j}: saturates");
                     for m in k..until.min(k + 500) {
                         assert_eq!(bits(m), bits(k), "{i},{j}: k={k}, m={m} < {until}");
                     }
