@@ -137,6 +137,10 @@ impl Control {
 }
 
 impl Observer for CancelCheck<'_> {
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
+    }
+
     #[inline]
     fn on_step(&mut self, _s: &Sample, _v: &StepView<'_>) -> Result<(), AppError> {
         self.pending += 1;
@@ -158,6 +162,10 @@ pub struct ControlObserver<'a> {
 impl Observer for ControlObserver<'_> {
     fn decisions_until(&self) -> u64 {
         0
+    }
+
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
     }
 
     #[inline]

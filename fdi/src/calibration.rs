@@ -230,6 +230,10 @@ struct SegmentCollector {
 }
 
 impl Observer for SegmentCollector {
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
+    }
+
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.k >= self.start && v.k < self.end {
             for (s, d) in self.stats.iter_mut().zip(v.decisions) {

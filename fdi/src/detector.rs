@@ -62,6 +62,12 @@ pub(crate) struct Post<T: Real> {
     /// From this sample on no observer reads the decisions ([`Observer::decisions_until`]): the
     /// tests are not updated and the view's `decisions` is empty.
     pub(crate) until: u64,
+    /// The next sample at which an observer reads φ, θ̂ or the model parameters
+    /// ([`Observer::estimates_from`]): before it the view's three are empty and not computed.
+    /// The runner moves it on; 0 outside a run (every view complete).
+    pub(crate) estimates_next: u64,
+    /// Every test of the bank is in `lane_decided`: [`Post::finish`] updates none.
+    all_lane_decided: bool,
 }
 
 impl<T: Real> Post<T> {
@@ -79,6 +85,8 @@ impl<T: Real> Post<T> {
     /// their decisions with [`Post::set_decision`].
     pub(crate) fn set_lane_decided(&mut self, mask: u64) {
         self.lane_decided = mask;
+        self.all_lane_decided =
+            (0..self.tests.len()).all(|i| mask.checked_shr(i as u32).unwrap_or(0) & 1 == 1);
     }
 
     /// Test `i`'s decision of the coming [`Post::finish`], computed by the lanes engine.
@@ -88,7 +96,8 @@ impl<T: Real> Post<T> {
     }
 
     /// The tests' update with sample k's innovation and θ̂ (and P if a test needs it), then the
-    /// f64 views of the step.
+    /// f64 views of the step (φ, θ̂ and the model parameters only from `estimates_next` on; `phi`
+    /// writes φ(k) as f64 values into its argument, called only then).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub(crate) fn finish<M: ModelStructure<T = T>>(
@@ -96,7 +105,7 @@ impl<T: Real> Post<T> {
         model: &M,
         k: u64,
         missing: bool,
-        phi: &[T],
+        phi: impl FnOnce(&mut [f64]),
         innov: Innovation<T>,
         theta: &PVec<T, M::Np>,
         cov: Option<&PMat<T, M::Np>>,
@@ -104,15 +113,14 @@ impl<T: Real> Post<T> {
     where
         DefaultAllocator: ParamAlloc<M::Np>,
     {
-        fdi_traits::real::copy_to_f64(&mut self.phi64, phi);
         self.eps = innov.error.to_f64() * self.y_scale;
-        let obs = Observation {
-            innovation: innov,
-            theta: theta.as_slice(),
-            covariance: cov.map(|c| c.as_slice()),
-        };
         let live = k < self.until;
-        if live {
+        if live && !self.all_lane_decided {
+            let obs = Observation {
+                innovation: innov,
+                theta: theta.as_slice(),
+                covariance: cov.map(|c| c.as_slice()),
+            };
             for (i, (t, d)) in self
                 .tests
                 .iter_mut()
@@ -124,15 +132,20 @@ impl<T: Real> Post<T> {
                 }
             }
         }
-        model.model_parameters(theta, &mut self.model_params);
-        fdi_traits::real::copy_to_f64(&mut self.theta64, theta.as_slice());
+        let estimates = k >= self.estimates_next;
+        if estimates {
+            phi(&mut self.phi64);
+            model.model_parameters(theta, &mut self.model_params);
+            fdi_traits::real::copy_to_f64(&mut self.theta64, theta.as_slice());
+        }
+        let none: &[f64] = &[];
         StepView {
             k,
             missing,
             eps: self.eps,
-            phi: &self.phi64,
-            theta: &self.theta64,
-            model: &self.model_params,
+            phi: if estimates { &self.phi64 } else { none },
+            theta: if estimates { &self.theta64 } else { none },
+            model: if estimates { &self.model_params } else { none },
             decisions: if live { &self.decisions } else { &[] },
         }
     }
@@ -148,11 +161,12 @@ pub struct StepView<'a> {
     pub missing: bool,
     /// A-priori residual ε(k) in output units (NaN for a missing sample).
     pub eps: f64,
-    /// φ(k) used in the update at k.
+    /// φ(k) used in the update at k; empty before the run's [`Observer::estimates_from`].
     pub phi: &'a [f64],
-    /// θ̂ after the update at k.
+    /// θ̂ after the update at k; empty before the run's [`Observer::estimates_from`].
     pub theta: &'a [f64],
-    /// Named model parameters after the update at k (structure's `model_names` order).
+    /// Named model parameters after the update at k (structure's `model_names` order); empty
+    /// before the run's [`Observer::estimates_from`].
     pub model: &'a [f64],
     /// Each test's decision at k (bank order); empty from the run's
     /// [`Observer::decisions_until`] on.
@@ -196,6 +210,8 @@ where
                 y_scale: scale[1],
                 lane_decided: 0,
                 until: u64::MAX,
+                estimates_next: 0,
+                all_lane_decided: false,
             },
             model,
             state,
@@ -359,7 +375,7 @@ where
             &self.model,
             k,
             missing,
-            reg.phi.as_slice(),
+            |out| fdi_traits::real::copy_to_f64(out, reg.phi.as_slice()),
             innov,
             theta,
             cov.as_deref(),
@@ -430,6 +446,17 @@ pub trait Observer {
     fn decisions_until(&self) -> u64 {
         u64::MAX
     }
+
+    /// The first sample at or after `k` at which this observer reads [`StepView::phi`],
+    /// [`StepView::theta`] or [`StepView::model`] (`u64::MAX`: never again). Default `k`: it reads
+    /// them at every sample, which is always safe. The runner asks every observer at the start of
+    /// a run and again after each sample at which it gave them, and gives them from the smallest
+    /// answer on; before it the three are empty and not computed. Nothing else changes: θ̂ is the
+    /// estimator's, not the view's (an observer that reads θ̂ in two windows, as
+    /// [`crate::observe::WindowMeans`] does, costs nothing between them).
+    fn estimates_from(&self, k: u64) -> u64 {
+        k
+    }
 }
 
 /// The largest [`Observer::decisions_until`] of `observers` (`u64::MAX` without observers).
@@ -439,6 +466,16 @@ pub(crate) fn decisions_until(observers: &[&mut dyn Observer]) -> u64 {
         .map(|o| o.decisions_until())
         .max()
         .unwrap_or(u64::MAX)
+}
+
+/// The smallest [`Observer::estimates_from`]`(k)` of `observers` (`k` without observers: the
+/// views stay complete).
+pub(crate) fn estimates_from(observers: &[&mut dyn Observer], k: u64) -> u64 {
+    observers
+        .iter()
+        .map(|o| o.estimates_from(k))
+        .min()
+        .unwrap_or(k)
 }
 
 /// Runs `steps` samples from `src` through `det`, calling every observer after each sample.
@@ -454,6 +491,7 @@ where
     DefaultAllocator: ParamAlloc<M::Np>,
 {
     det.post.until = decisions_until(observers);
+    det.post.estimates_next = estimates_from(observers, 0);
     let out = (|| {
         for k in 0..steps {
             let s = src.next(k)?;
@@ -461,10 +499,14 @@ where
             for o in observers.iter_mut() {
                 o.on_step(&s, &v)?;
             }
+            if k >= det.post.estimates_next {
+                det.post.estimates_next = estimates_from(observers, k + 1);
+            }
         }
         Ok(())
     })();
     det.post.until = u64::MAX;
+    det.post.estimates_next = 0;
     out
 }
 

@@ -302,12 +302,14 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
         // Each lane's tests run while its observers read decisions; the lock-step tests while any
         // lane's do ([`Observer::decisions_until`]).
         let mut tests_until = 0;
+        let k0 = self.k;
         for (det, lane_obs) in self.dets.iter_mut().zip(obs.iter()) {
             let until = crate::detector::decisions_until(lane_obs);
-            det.lane_parts().2.until = until;
+            let post = det.lane_parts().2;
+            post.until = until;
+            post.estimates_next = crate::detector::estimates_from(lane_obs, k0);
             tests_until = tests_until.max(until);
         }
-        let k0 = self.k;
         for k in k0..k0 + steps {
             self.k = k + 1;
             let mut u = Lane::splat(0.0);
@@ -381,12 +383,15 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
                 if is_missing {
                     *count += 1;
                 }
-                let phi_l: [f64; N] = core::array::from_fn(|i| phi[i].0[l]);
                 let view = post.finish(
                     m,
                     k,
                     is_missing,
-                    &phi_l,
+                    |out| {
+                        for (o, p) in out.iter_mut().zip(&phi) {
+                            *o = p.0[l];
+                        }
+                    },
                     innov[l],
                     &th[l],
                     cov.as_ref().map(|c| &c[l]),
@@ -395,6 +400,9 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
                     if let Err(e) = o.on_step(&samples[l], &view) {
                         return fallback(k, format!("observer of lane {l}: {e}"));
                     }
+                }
+                if k >= post.estimates_next {
+                    post.estimates_next = crate::detector::estimates_from(lane_obs, k + 1);
                 }
             }
         }

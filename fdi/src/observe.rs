@@ -195,14 +195,32 @@ impl WindowMeans {
     }
 }
 
+/// The first sample at or after `k` inside `[w.0, w.1)` (`u64::MAX`: none).
+fn first_in(k: u64, w: (u64, u64)) -> u64 {
+    if k < w.1 && w.0 < w.1 {
+        k.max(w.0)
+    } else {
+        u64::MAX
+    }
+}
+
 impl Observer for WindowMeans {
     fn decisions_until(&self) -> u64 {
         0
     }
 
-    /// Most samples lie in neither window: the test is all the work for them.
+    /// θ̂ and the model parameters are read inside the two windows only.
+    fn estimates_from(&self, k: u64) -> u64 {
+        first_in(k, self.before).min(first_in(k, self.after))
+    }
+
+    /// Most samples lie in neither window, and their views carry no θ̂ unless another observer
+    /// reads it ([`Observer::estimates_from`]): one test is all the work for them.
     #[inline]
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
+        if v.theta.is_empty() {
+            return Ok(());
+        }
         let k = v.k;
         let in_before = k >= self.before.0 && k < self.before.1;
         let in_after = k >= self.after.0 && k < self.after.1;
@@ -288,6 +306,10 @@ impl Observer for DetectionTracker {
         self.end.unwrap_or(u64::MAX)
     }
 
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
+    }
+
     /// What `RunScore::observe` of each test's decision and of [`Twin::decision`] gives, with the
     /// samples no score looks at (before `monitor_start`, from `fault + horizon` on) skipped as a
     /// whole, and a [`Twin::Bounds`] twin classified only when there is a statistic (its alarm is
@@ -347,6 +369,10 @@ impl ScoreTracker {
 impl Observer for ScoreTracker {
     fn decisions_until(&self) -> u64 {
         self.to
+    }
+
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
     }
 
     /// For each decision with a statistic, `max = exceedance(statistic, bounds)` when that is
@@ -409,6 +435,11 @@ impl SeriesRecorder {
 }
 
 impl Observer for SeriesRecorder {
+    /// The model parameters are read at the recorded samples (multiples of `every`).
+    fn estimates_from(&self, k: u64) -> u64 {
+        k.checked_next_multiple_of(self.every).unwrap_or(u64::MAX)
+    }
+
     fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         for (b, d) in self.bounds.iter_mut().zip(v.decisions) {
             if let Decision::NoFault { bounds, .. } | Decision::Alarm { bounds, .. } = d {
@@ -458,6 +489,10 @@ impl CalibrationCollector {
 }
 
 impl Observer for CalibrationCollector {
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
+    }
+
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.k >= self.monitor_start {
             for (c, d) in self.calibrators.iter_mut().zip(v.decisions) {
@@ -513,6 +548,10 @@ impl ResidualKeeper {
 impl Observer for ResidualKeeper {
     fn decisions_until(&self) -> u64 {
         0
+    }
+
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
     }
 
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
@@ -707,5 +746,53 @@ mod tests {
         assert_eq!(wm.model_mean(1), Some(vec![-16.0 / 3.0]));
         let empty = WindowMeans::new((3, 3), (9, 2), 1, 1);
         assert_eq!(empty.theta_mean(0), None);
+    }
+
+    /// `estimates_from(k)` is the first sample ≥ k at which `reads` holds, by brute force.
+    fn first_read(reads: impl Fn(u64) -> bool, k: u64, end: u64) -> u64 {
+        (k..end).find(|&j| reads(j)).unwrap_or(u64::MAX)
+    }
+
+    /// WindowMeans asks for the estimates exactly inside its windows (empty, overlapping,
+    /// touching, in either order); SeriesRecorder at its recorded samples.
+    #[test]
+    fn estimates_from_is_the_next_sample_read() {
+        let end = 70;
+        let cases = [
+            ((10, 20), (30, 40)),
+            ((30, 40), (10, 20)),
+            ((10, 20), (20, 25)),
+            ((10, 30), (15, 20)),
+            ((10, 10), (50, 60)),
+            ((12, 5), (0, 0)),
+            ((0, 1), (69, 70)),
+            ((0, 70), (3, 4)),
+        ];
+        for (before, after) in cases {
+            let m = WindowMeans::new(before, after, 3, 3);
+            let inside = |j: u64| (j >= before.0 && j < before.1) || (j >= after.0 && j < after.1);
+            for k in 0..end {
+                assert_eq!(
+                    m.estimates_from(k),
+                    first_read(inside, k, end),
+                    "windows {before:?} {after:?}, k = {k}"
+                );
+            }
+            assert_eq!(m.estimates_from(end), u64::MAX);
+        }
+        for (steps, points) in [(100, 7), (100, 1000), (99, 10)] {
+            let r = SeriesRecorder::new(steps, 1e-3, points, 2, 1);
+            let every = (steps / points as u64).max(1);
+            for k in 0..steps {
+                assert_eq!(
+                    r.estimates_from(k),
+                    first_read(|j| j % every == 0, k, steps + every),
+                    "steps {steps}, points {points}, k = {k}"
+                );
+            }
+            assert_eq!(r.estimates_from(u64::MAX), u64::MAX);
+        }
+        let d = DetectionTracker::new(0, Some(5), 10, vec![Twin::None]);
+        assert_eq!(d.estimates_from(0), u64::MAX);
     }
 }

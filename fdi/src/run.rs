@@ -62,6 +62,10 @@ pub struct RunOutcome {
 struct ProgressObserver(indicatif::ProgressBar);
 
 impl Observer for ProgressObserver {
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
+    }
+
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.k.is_multiple_of(4096) {
             self.0.set_position(v.k);

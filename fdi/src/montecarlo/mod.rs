@@ -356,6 +356,21 @@ impl Observer for RunObs<'_> {
             .max(self.keeper.as_ref().map_or(0, |k| k.decisions_until()))
     }
 
+    /// Of the five, only the window means read θ̂ and the model parameters (in their windows); the
+    /// others are asked too, so that one that starts reading them cannot be missed.
+    fn estimates_from(&self, k: u64) -> u64 {
+        self.tracker
+            .estimates_from(k)
+            .min(self.means.estimates_from(k))
+            .min(self.scores.estimates_from(k))
+            .min(self.ctl.estimates_from(k))
+            .min(
+                self.keeper
+                    .as_ref()
+                    .map_or(u64::MAX, |o| o.estimates_from(k)),
+            )
+    }
+
     #[inline]
     fn on_step(&mut self, s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         self.tracker.on_step(s, v)?;

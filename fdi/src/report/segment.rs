@@ -213,6 +213,10 @@ impl HeldOutTracker {
 }
 
 impl Observer for HeldOutTracker {
+    fn estimates_from(&self, _k: u64) -> u64 {
+        u64::MAX
+    }
+
     #[inline]
     fn on_step(&mut self, _s: &Sample, v: &StepView<'_>) -> Result<(), AppError> {
         if v.k < self.from || v.k >= self.to || (v.k >= self.segment.0 && v.k < self.segment.1) {
