@@ -502,6 +502,25 @@ impl<T: Real> ResidualFront<T> {
             .then_some(self.st)
     }
 
+    /// The first sample of the reference window, if this front end is waiting for it: raw
+    /// residual input, an estimated reference not yet begun, no invalid samples pending. Then
+    /// [`ResidualFront::next`] of an observation before that sample with a finite residual is
+    /// `Next::Return(Decision::Warmup)` and changes no state — which lets a lock-step test skip
+    /// its lanes' front ends until the reference begins.
+    pub fn waiting(&self) -> Option<u64> {
+        match self.reference {
+            Reference::Window { start, .. }
+                if self.input == ResidualInput::Raw
+                    && self.stats.is_none()
+                    && self.acc.n == 0
+                    && self.nan.run == 0 =>
+            {
+                Some(start)
+            }
+            _ => None,
+        }
+    }
+
     /// Processes one observation: the standardised residual of a usable monitoring sample, or the
     /// decision to return (see [`Next`]).
     #[inline(always)]

@@ -39,6 +39,18 @@ struct WindowLanes<T: Real, X> {
     apart: bool,
     /// Every lane's front end is steady: their standardisations as one (module docs).
     steady: Option<Standardise<Lanes<T, LANES>>>,
+    /// Every lane's front end waits for its reference window, the earliest of which begins here
+    /// ([`ResidualFront::waiting`]): before it a sample with every residual finite is warm-up in
+    /// every lane, and no state changes.
+    waiting: Option<u64>,
+}
+
+/// The earliest [`ResidualFront::waiting`] of `tests`, if every one waits.
+fn waiting<T: Real, X: WindowStat<T>>(tests: &mut [X]) -> Option<u64> {
+    tests
+        .iter_mut()
+        .map(|t| t.parts().0.waiting())
+        .try_fold(u64::MAX, |m, w| w.map(|w| m.min(w)))
 }
 
 /// The lock-step form of `first` and `others` (all of type `X`, at most [`LANES`] in all), or
@@ -61,11 +73,13 @@ pub(crate) fn lanes_of<T: Real, X: WindowStat<T>>(
         Some(w) => (w, false),
         None => (WindowSums::new(1), true),
     };
+    let waiting = waiting(&mut tests);
     Some(Box::new(WindowLanes {
         tests,
         win,
         apart,
         steady: None,
+        waiting,
     }))
 }
 
@@ -84,6 +98,13 @@ impl<T: Real, X: WindowStat<T>> LaneTest<T> for WindowLanes<T, X> {
             obs[if l < n { l } else { 0 }].innovation.error
         }));
         let all: Mask = (1 << LANES) - 1;
+        if let Some(start) = self.waiting
+            && e.finite_mask() == all
+            && obs[..n].iter().all(|o| o.innovation.k < start)
+        {
+            out[..n].fill(Decision::Warmup);
+            return;
+        }
         let r = match self.steady {
             Some(st) if st.is_set() && e.finite_mask() == all => st.apply(e),
             _ => {
@@ -104,6 +125,9 @@ impl<T: Real, X: WindowStat<T>> LaneTest<T> for WindowLanes<T, X> {
                         }
                         Next::Return(dec) => *d = dec,
                     }
+                }
+                if self.waiting.is_some() {
+                    self.waiting = waiting(&mut self.tests);
                 }
                 if pushed == 0 {
                     return;
@@ -283,11 +307,17 @@ mod tests {
         // stops there and resumes), and lane 2 misses 1000 later (the lanes part there)
         let together =
             |l: usize, k: u64| (800..806).contains(&k) || k == 900 || (l == 2 && k == 1000);
+        // before the reference (from 50): every lane misses 10..13, lane 0 also 20 and 48..50 (the
+        // waiting front ends step one by one there, a NaN run pending at the reference's start)
+        let early = |l: usize, k: u64| {
+            (10..13).contains(&k) || (l == 0 && (k == 20 || (48..50).contains(&k)))
+        };
         for lanes in 1..=LANES {
             for m in makers::<f64>() {
                 assert!(!same_as_scalar(&*m, lanes, &none));
                 assert_eq!(same_as_scalar(&*m, lanes, &gaps), lanes > 1);
                 assert!(same_as_scalar(&*m, lanes, &together));
+                same_as_scalar(&*m, lanes, &early);
             }
             for m in makers::<f32>() {
                 same_as_scalar(&*m, lanes, &gaps);
