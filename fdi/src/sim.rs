@@ -159,9 +159,12 @@ impl SimSource {
         let (n_in, n_out) = (srcs[0].input.len(), srcs[0].out.len());
         let (y_index, u_index) = (srcs[0].y_index, srcs[0].u_index);
         let width = srcs.len();
-        let (excitation, rngs) = srcs.into_iter().map(|s| (s.excitation, s.rng)).unzip();
+        let (excitation, rngs): (Vec<Excitation>, _) =
+            srcs.into_iter().map(|s| (s.excitation, s.rng)).unzip();
+        let shared = excitation.iter().all(|x| x.same_signal(&excitation[0]));
         Box::new(SimLanes {
             plant,
+            shared,
             excitation,
             rngs,
             input: vec![0.0; width * n_in],
@@ -179,6 +182,9 @@ impl SimSource {
 /// [`LanePlant`]).
 struct SimLanes {
     plant: Box<dyn LanePlant>,
+    /// Every lane's excitation gives lane 0's signal ([`Excitation::same_signal`]), so lane 0's
+    /// value serves them all.
+    shared: bool,
     excitation: Vec<Excitation>,
     rngs: Vec<ChaCha8Rng>,
     /// The plants' inputs and outputs, lane-major.
@@ -201,8 +207,15 @@ impl LaneSource for SimLanes {
 
     #[inline]
     fn next(&mut self, k: u64, out: &mut [Sample]) -> Result<(), AppError> {
-        for (l, x) in self.excitation.iter_mut().enumerate() {
-            self.input[l * self.n_in] = x.value(k);
+        if self.shared {
+            let w = self.excitation[0].value(k);
+            for l in 0..self.excitation.len() {
+                self.input[l * self.n_in] = w;
+            }
+        } else {
+            for (l, x) in self.excitation.iter_mut().enumerate() {
+                self.input[l * self.n_in] = x.value(k);
+            }
         }
         self.plant
             .step(k, &self.input, &mut self.out, &mut self.rngs)?;

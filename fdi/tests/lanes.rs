@@ -128,6 +128,17 @@ fn plants_in_lock_step_with_noise_options_and_variants() {
     same_files_plants(&format!("{BASE}\n{nl}"), 5, true, false);
 }
 
+/// A group's lanes share one excitation value per sample where their excitations give the same
+/// signal (`Excitation::same_signal`: the PRBS of the other tests, a sine) and keep their own
+/// where they do not (a noise excitation, seeded per run).
+#[test]
+fn shared_and_per_run_excitations_in_lock_step() {
+    let sine = "[excitation]\nkind = \"sine\"\namplitude = 0.7\nfrequency = 37.0\n";
+    same_files(&format!("{BASE}\n{sine}"), 5, true);
+    let noise = "[excitation]\nkind = \"noise\"\namplitude = 0.5\n";
+    same_files(&format!("{BASE}\n{noise}"), 5, true);
+}
+
 #[test]
 fn shift_form_with_offset_runs_in_lock_step_too() {
     let text =

@@ -418,6 +418,33 @@ impl Excitation {
             ),
         })
     }
+
+    /// True when `self` and `other` give the same value, bit for bit, at every sample: the same
+    /// kind with bit-identical parameters (every excitation's value at k is a function of its
+    /// parameters and k alone; a PRBS's read position is only a cache). Stricter than `==`, which
+    /// takes 0.0 and −0.0 as equal.
+    pub fn same_signal(&self, other: &Excitation) -> bool {
+        let bits = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        match (self, other) {
+            (Excitation::None, Excitation::None) => true,
+            (Excitation::Prbs(a), Excitation::Prbs(b)) => a == b,
+            (Excitation::Step(a), Excitation::Step(b)) => {
+                bits(a.amplitude, b.amplitude) && a.onset == b.onset
+            }
+            (Excitation::Sine(a), Excitation::Sine(b)) => {
+                bits(a.amplitude, b.amplitude)
+                    && bits(a.omega_dt, b.omega_dt)
+                    && bits(a.phase, b.phase)
+            }
+            (Excitation::WhiteNoise(a), Excitation::WhiteNoise(b)) => {
+                bits(a.std, b.std) && a.seed == b.seed
+            }
+            (Excitation::Sum(a), Excitation::Sum(b)) => {
+                a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.same_signal(y))
+            }
+            _ => false,
+        }
+    }
 }
 
 impl Signal for Excitation {
@@ -437,6 +464,83 @@ impl Signal for Excitation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `same_signal` holds for excitations built from one configuration and gives bit-identical
+    /// values then; it fails for any parameter that changes a bit of the signal, ±0.0 included.
+    #[test]
+    fn same_signal_means_bit_identical_values() {
+        let dt = 1e-4;
+        let prbs = |a: f64, c: f64| {
+            ExcitationConfig::Prbs(PrbsConfig {
+                amplitude: a,
+                chip_period: c,
+            })
+        };
+        let step = |a: f64, o: f64| {
+            ExcitationConfig::Step(StepConfig {
+                amplitude: a,
+                onset: o,
+            })
+        };
+        let sine = |a: f64, f: f64, p: f64| {
+            ExcitationConfig::Sine(SineConfig {
+                amplitude: a,
+                frequency: f,
+                phase: p,
+            })
+        };
+        let noise =
+            |s: f64, seed: u64| ExcitationConfig::WhiteNoise(WhiteNoiseConfig { std: s, seed });
+        let configs = [
+            ExcitationConfig::None,
+            prbs(1.0, 2e-3),
+            prbs(-1.0, 2e-3),
+            prbs(1.0, 3e-3),
+            step(0.5, 0.01),
+            step(-0.0, 0.01),
+            step(0.0, 0.01),
+            step(0.5, 0.02),
+            sine(0.7, 10.0, 0.0),
+            sine(0.7, 11.0, 0.0),
+            sine(0.7, 10.0, 0.1),
+            noise(0.5, 1),
+            noise(0.5, 2),
+            ExcitationConfig::Sum {
+                terms: vec![prbs(1.0, 2e-3), noise(0.5, 1)],
+            },
+            ExcitationConfig::Sum {
+                terms: vec![prbs(1.0, 2e-3), noise(0.5, 2)],
+            },
+        ];
+        let values = |c: &ExcitationConfig| -> Vec<u64> {
+            let mut x = Excitation::new(c, dt).unwrap();
+            (0..400).map(|k| x.value(k).to_bits()).collect()
+        };
+        for (i, a) in configs.iter().enumerate() {
+            for (j, b) in configs.iter().enumerate() {
+                let (x, y) = (
+                    Excitation::new(a, dt).unwrap(),
+                    Excitation::new(b, dt).unwrap(),
+                );
+                assert_eq!(x.same_signal(&y), i == j, "{a:?} against {b:?}");
+                if x.same_signal(&y) {
+                    assert_eq!(values(a), values(b), "{a:?}");
+                }
+            }
+            // A PRBS read elsewhere first is still the same signal.
+            let mut read = Excitation::new(a, dt).unwrap();
+            read.value(777);
+            assert!(read.same_signal(&Excitation::new(a, dt).unwrap()));
+        }
+        // −0.0 and 0.0 compare equal but are different signals after the onset.
+        let (neg, pos) = (&configs[5], &configs[6]);
+        let (x, y) = (
+            Excitation::new(neg, dt).unwrap(),
+            Excitation::new(pos, dt).unwrap(),
+        );
+        assert!(x == y && !x.same_signal(&y));
+        assert_ne!(values(neg), values(pos));
+    }
 
     #[test]
     fn first_chips_follow_the_definition_by_hand() {
