@@ -61,16 +61,39 @@ pub(crate) struct Post<T: Real> {
     lane_decided: u64,
     /// From this sample on no observer reads the decisions ([`Observer::decisions_until`]): the
     /// tests are not updated and the view's `decisions` is empty.
-    pub(crate) until: u64,
+    until: u64,
     /// The next sample at which an observer reads φ, θ̂ or the model parameters
     /// ([`Observer::estimates_from`]): before it the view's three are empty and not computed.
-    /// The runner moves it on; 0 outside a run (every view complete).
-    pub(crate) estimates_next: u64,
+    /// Moved on by [`Post::observed`]; 0 outside a run (every view complete).
+    estimates_next: u64,
     /// Every test of the bank is in `lane_decided`: [`Post::finish`] updates none.
     all_lane_decided: bool,
 }
 
 impl<T: Real> Post<T> {
+    /// The start of a run (or of a batch of it) at sample `k0` with `observers`: what they read
+    /// from here on ([`Observer::decisions_until`], [`Observer::estimates_from`]). Returns the
+    /// samples' bound for the tests.
+    pub(crate) fn begin(&mut self, observers: &[&mut dyn Observer], k0: u64) -> u64 {
+        self.until = decisions_until(observers);
+        self.estimates_next = estimates_from(observers, k0);
+        self.until
+    }
+
+    /// After `observers` saw sample k: if the view carried the estimates, asks again from k + 1.
+    #[inline(always)]
+    pub(crate) fn observed(&mut self, observers: &[&mut dyn Observer], k: u64) {
+        if k >= self.estimates_next {
+            self.estimates_next = estimates_from(observers, k + 1);
+        }
+    }
+
+    /// The end of a run: every later view complete again (a direct [`Detector::step`]).
+    pub(crate) fn end(&mut self) {
+        self.until = u64::MAX;
+        self.estimates_next = 0;
+    }
+
     /// Whether a test of the bank reads the covariance.
     pub(crate) fn needs_cov(&self) -> bool {
         self.needs_cov
@@ -460,7 +483,7 @@ pub trait Observer {
 }
 
 /// The largest [`Observer::decisions_until`] of `observers` (`u64::MAX` without observers).
-pub(crate) fn decisions_until(observers: &[&mut dyn Observer]) -> u64 {
+fn decisions_until(observers: &[&mut dyn Observer]) -> u64 {
     observers
         .iter()
         .map(|o| o.decisions_until())
@@ -470,7 +493,7 @@ pub(crate) fn decisions_until(observers: &[&mut dyn Observer]) -> u64 {
 
 /// The smallest [`Observer::estimates_from`]`(k)` of `observers` (`k` without observers: the
 /// views stay complete).
-pub(crate) fn estimates_from(observers: &[&mut dyn Observer], k: u64) -> u64 {
+fn estimates_from(observers: &[&mut dyn Observer], k: u64) -> u64 {
     observers
         .iter()
         .map(|o| o.estimates_from(k))
@@ -490,8 +513,7 @@ where
     E: Estimator<T = M::T, Np = M::Np>,
     DefaultAllocator: ParamAlloc<M::Np>,
 {
-    det.post.until = decisions_until(observers);
-    det.post.estimates_next = estimates_from(observers, 0);
+    det.post.begin(observers, 0);
     let out = (|| {
         for k in 0..steps {
             let s = src.next(k)?;
@@ -499,14 +521,11 @@ where
             for o in observers.iter_mut() {
                 o.on_step(&s, &v)?;
             }
-            if k >= det.post.estimates_next {
-                det.post.estimates_next = estimates_from(observers, k + 1);
-            }
+            det.post.observed(observers, k);
         }
         Ok(())
     })();
-    det.post.until = u64::MAX;
-    det.post.estimates_next = 0;
+    det.post.end();
     out
 }
 

@@ -304,11 +304,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
         let mut tests_until = 0;
         let k0 = self.k;
         for (det, lane_obs) in self.dets.iter_mut().zip(obs.iter()) {
-            let until = crate::detector::decisions_until(lane_obs);
-            let post = det.lane_parts().2;
-            post.until = until;
-            post.estimates_next = crate::detector::estimates_from(lane_obs, k0);
-            tests_until = tests_until.max(until);
+            tests_until = tests_until.max(det.lane_parts().2.begin(lane_obs, k0));
         }
         for k in k0..k0 + steps {
             self.k = k + 1;
@@ -401,9 +397,7 @@ impl<F: Form, O: Offset<Np3 = Const<N>>, FE: RlsForm, const N: usize> LaneGroup<
                         return fallback(k, format!("observer of lane {l}: {e}"));
                     }
                 }
-                if k >= post.estimates_next {
-                    post.estimates_next = crate::detector::estimates_from(lane_obs, k + 1);
-                }
+                post.observed(lane_obs, k);
             }
         }
         Ok(())

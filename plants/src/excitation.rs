@@ -531,6 +531,10 @@ mod tests {
             let mut read = Excitation::new(a, dt).unwrap();
             read.value(777);
             assert!(read.same_signal(&Excitation::new(a, dt).unwrap()));
+            // … and gives the same values from the start: the read position is only a cache (what
+            // a lock-step group relies on when lane 0's excitation serves every lane).
+            let again: Vec<u64> = (0..400).map(|k| read.value(k).to_bits()).collect();
+            assert_eq!(again, values(a), "{a:?} read at 777 first");
         }
         // −0.0 and 0.0 compare equal but are different signals after the onset.
         let (neg, pos) = (&configs[5], &configs[6]);
