@@ -93,10 +93,15 @@ impl<T: Real, X: WindowStat<T>> LaneTest<T> for WindowLanes<T, X> {
             return;
         }
         let n = self.tests.len();
-        // Lanes past `n` repeat lane 0 (its residual and its standardisation).
-        let e = Lanes(core::array::from_fn(|l| {
-            obs[if l < n { l } else { 0 }].innovation.error
-        }));
+        // Lanes past `n` repeat lane 0 (its residual and its standardisation). When the caller
+        // gives every lane a view (the lanes engine does, its spare lanes repeating lane 0), the
+        // residuals are read as they stand: a spare lane's value never reaches lanes 0..n.
+        let e = match obs.first_chunk::<LANES>() {
+            Some(all) => Lanes(core::array::from_fn(|l| all[l].innovation.error)),
+            _ => Lanes(core::array::from_fn(|l| {
+                obs[if l < n { l } else { 0 }].innovation.error
+            })),
+        };
         let all: Mask = (1 << LANES) - 1;
         if let Some(start) = self.waiting
             && e.finite_mask() == all

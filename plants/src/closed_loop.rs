@@ -312,7 +312,8 @@ fn check_step(k: u64, u: &[f64], n_u: usize, n_pu: usize, n_y: usize) -> Result<
             found: n_y,
         });
     }
-    if !u.iter().all(|v| v.is_finite()) {
+    // A fold without early exit: the inputs are a few values per lane and almost always finite.
+    if !u.iter().fold(true, |ok, v| ok & v.is_finite()) {
         return Err(FdiError::NonFinite {
             what: "closed-loop input",
             step: k,
@@ -390,13 +391,20 @@ impl LanePlant for ClosedLoopLanes {
             out[Y_TRUE] = truth;
         }
         let dv = self.pid.step(&mut self.st, yc, cur, w);
-        for l in 0..width {
-            let pu = &mut self.pu[l * self.n_pu..(l + 1) * self.n_pu];
+        // The plant's inputs: the controller's, then the lane's further inputs, zeros past them.
+        for ((pu, ul), (l, yl)) in self
+            .pu
+            .chunks_exact_mut(self.n_pu)
+            .zip(u.chunks_exact(m))
+            .zip(y.chunks_exact_mut(N_OUTPUTS).enumerate())
+        {
             pu[0] = dv.0[l];
+            // (One select per element, not `copy_from_slice` + `fill`: those become a `memcpy`
+            // and a `memset` call per lane for one or two values.)
             for (j, p) in pu.iter_mut().enumerate().skip(1) {
-                *p = if j < m { u[l * m + j] } else { 0.0 };
+                *p = if j < m { ul[j] } else { 0.0 };
             }
-            y[l * N_OUTPUTS + U] = dv.0[l];
+            yl[U] = dv.0[l];
         }
         self.phys.advance(k, &self.pu, rngs)
     }

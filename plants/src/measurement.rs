@@ -73,7 +73,9 @@ impl Measurement {
         })
     }
 
-    #[inline]
+    /// Inlined into the loops' steps: a call per lane and sample cost more than its common path
+    /// (one draw, one multiply-add).
+    #[inline(always)]
     pub(crate) fn measure(&mut self, k: u64, truth: f64, rng: &mut dyn rand::Rng) -> f64 {
         let raw = if self.std > 0.0 {
             let e: f64 = StandardNormal.sample(rng);
