@@ -134,7 +134,7 @@ pub(crate) fn count_commit(c: &mut GuardCounters, a: Activity) {
 /// The certificate φᵀPφ ≥ 0 (and finite) of a positive semidefinite P; NaN and +inf fail too.
 #[inline(always)]
 pub(crate) fn quadratic_form<T: Real>(s: T) -> Result<(), Failure> {
-    if !(s >= T::zero() && s.is_finite()) {
+    if fdi_traits::arith::nonnegative_finite_mask(s) == 0 {
         return Err(Failure::Pd(s.to_f64()));
     }
     Ok(())

@@ -34,6 +34,7 @@
 //! assert_eq!(four.theta_of(0)[0].to_bits(), one.theta()[0].to_bits());
 //! ```
 
+use fdi_traits::arith::{finite_mask_of, nonnegative_finite_mask};
 use fdi_traits::{Arith, GuardCounters, Lanes, Mask, PMat, PVec, ParamAlloc, Real};
 use nalgebra::{Const, DefaultAllocator};
 
@@ -149,10 +150,7 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
                 guard,
             })
         };
-        let mut inputs = y.finite_mask();
-        for f in phi {
-            inputs &= f.finite_mask();
-        }
+        let inputs = finite_mask_of(phi) & finite_mask_of(core::slice::from_ref(&y));
         if inputs & active != active {
             return fail(!inputs, "input");
         }
@@ -168,7 +166,7 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
         matvec_body(p, phi, &mut self.g);
         let s = dot(phi, &self.g);
         let zero = L::<T, W>::splat(T::zero());
-        let ok = s.ge_mask(zero) & s.finite_mask();
+        let ok = nonnegative_finite_mask(s);
         if ok & active != active {
             return fail(!ok, "quadratic_form");
         }
@@ -181,10 +179,10 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
             Scaling::Increment(r) => symmetric_body(p, pn, &self.g, kp_a, move |x| x + r * x),
             Scaling::Factor(f) => symmetric_body(p, pn, &self.g, kp_a, move |x| x * f),
         };
+        // `finite` covers the diagonal.
         let mut diag = finite;
         for i in 0..N {
-            let d = pn[i * N + i];
-            diag &= d.gt_mask(zero) & d.finite_mask();
+            diag &= pn[i * N + i].gt_mask(zero);
         }
         if diag & active != active {
             return fail(!diag, "covariance");

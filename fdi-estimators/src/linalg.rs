@@ -8,11 +8,7 @@ use fdi_traits::Real;
 /// True when every element is finite (a branch-free AND reduction, which vectorises).
 #[inline]
 pub(crate) fn all_finite<T: Real>(xs: &[T]) -> bool {
-    let mut ok = true;
-    for &x in xs {
-        ok &= x.is_finite();
-    }
-    ok
+    fdi_traits::arith::finite_mask_of(xs) != 0
 }
 
 /// Copies the upper triangle onto the lower one, making the matrix exactly symmetric.
@@ -107,21 +103,15 @@ pub(crate) fn min_diag<T: Real>(a: &[T], n: usize) -> T {
 /// ("certificates") for positive definiteness.
 #[inline]
 pub(crate) fn finite_with_positive_diag<T: Real>(a: &[T], n: usize) -> bool {
-    let mut ok = true;
-    for &x in a {
-        ok &= x.is_finite();
-    }
-    ok && finite_with_positive_diag_only(a, n)
+    all_finite(a) && positive_diag(a, n)
 }
 
-/// True when every diagonal element is finite and > 0 (the off-diagonal finiteness is checked by
-/// the caller's pass).
+/// True when every diagonal element is > 0 (false for NaN; finiteness is the caller's test).
 #[inline]
-pub(crate) fn finite_with_positive_diag_only<T: Real>(a: &[T], n: usize) -> bool {
+pub(crate) fn positive_diag<T: Real>(a: &[T], n: usize) -> bool {
     let mut ok = true;
     for i in 0..n {
-        let d = a[i * n + i];
-        ok &= d > T::zero() && d.is_finite();
+        ok &= a[i * n + i] > T::zero();
     }
     ok
 }

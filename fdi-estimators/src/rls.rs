@@ -3,6 +3,7 @@
 use alloc::borrow::Cow;
 use core::marker::PhantomData;
 
+use fdi_traits::arith::finite_mask_of;
 use fdi_traits::{
     Arith, Delta, Estimator, FdiError, GuardCounters, Innovation, Mask, PMat, PVec, ParamAlloc,
     Real, Regression, Shift,
@@ -107,16 +108,6 @@ pub(crate) fn symmetric_body<T: Arith>(
     finite_mask_of(pn)
 }
 
-/// Bit i set iff lane i of every element is finite.
-#[inline(always)]
-pub(crate) fn finite_mask_of<T: Arith>(xs: &[T]) -> Mask {
-    let mut ok = T::all();
-    for &x in xs {
-        ok &= x.finite_mask();
-    }
-    ok
-}
-
 /// `init + Σ a_i·b_i`, left to right (the order every caller relies on for bit-identical results).
 #[inline(always)]
 pub(crate) fn dot_from<T: Arith>(init: T, a: &[T], b: &[T]) -> T {
@@ -136,13 +127,10 @@ pub(crate) fn dot<T: Arith>(a: &[T], b: &[T]) -> T {
 /// The θ̂ candidate `h_i = θ_i + ke·g_i`; returns the finite mask.
 #[inline(always)]
 pub(crate) fn theta_candidate<T: Arith>(h: &mut [T], theta: &[T], g: &[T], ke: T) -> Mask {
-    let mut finite = T::all();
     for ((hi, &ti), &gi) in h.iter_mut().zip(theta).zip(g) {
-        let v = ti + ke * gi;
-        finite &= v.finite_mask();
-        *hi = v;
+        *hi = ti + ke * gi;
     }
-    finite
+    finite_mask_of(h)
 }
 
 /// The textbook pass: `x_ij = a(p_ij) − (a(κP)·g_i)·h_j`, with h = g (Naive) or h = φᵀP (NaiveRow).
@@ -387,7 +375,8 @@ where
             Scaling::Increment(r) => covariance_pass(p, pn, g, h, kp_a, move |x| x + r * x),
             Scaling::Factor(f) => covariance_pass(p, pn, g, h, kp_a, move |x| x * f),
         };
-        if !(finite && linalg::finite_with_positive_diag_only(pn.as_slice(), n)) {
+        // (`finite` covers the diagonal.)
+        if !(finite && linalg::positive_diag(pn.as_slice(), n)) {
             return Err(Failure::Pd(linalg::min_diag(pn.as_slice(), n).to_f64()));
         }
 

@@ -128,6 +128,71 @@ impl<T: Real> Arith for T {
     }
 }
 
+/// Bit `i` set iff lane `i` of every value of `xs` is finite (every lane for an empty slice): the
+/// guards' test of a whole vector or matrix.
+///
+/// For a single IEEE float ([`Real::IEEE`], width 1) it is one pass of arithmetic instead of a test
+/// per value: `x − x` is `+0` for a finite `x` and NaN for ±∞ and NaN, a sum of `+0` is `+0` and a
+/// NaN stays NaN, so `Σ (x − x)` is `+0` (and `≥ 0`) exactly when every value is finite. The
+/// per-value test it replaces is a few integer instructions and a branch per value (measured:
+/// −5.6 % instructions of the scalar engine's Monte Carlo study, docs/numerics.md). [`Lanes`] and
+/// other scalars test each value with [`Arith::finite_mask`]: for lanes that is what LLVM
+/// vectorises best (the sum form measured +1.6 % instructions in the lanes engine).
+///
+/// ```
+/// use fdi_traits::arith::{finite_mask_of, Lanes};
+/// assert_eq!(finite_mask_of(&[1.0_f64, -0.0, f64::MAX]), 1);
+/// assert_eq!(finite_mask_of(&[1.0_f64, f64::NEG_INFINITY]), 0);
+/// let v = [Lanes([1.0_f32, 2.0, f32::NAN, 4.0]), Lanes([f32::INFINITY, 0.0, 1.0, -4.0])];
+/// assert_eq!(finite_mask_of(&v), 0b1010);
+/// assert_eq!(finite_mask_of::<f64>(&[]), 1);
+/// ```
+#[inline(always)]
+#[expect(
+    clippy::eq_op,
+    reason = "x − x is the finiteness probe, not a mistake for zero"
+)]
+pub fn finite_mask_of<S: Arith>(xs: &[S]) -> Mask {
+    if <S::Elem as Real>::IEEE && S::WIDTH == 1 {
+        let zero = S::splat_lit(0.0);
+        // Four sums, so that a long slice is not one chain of dependent additions.
+        let mut z = [zero; 4];
+        let mut quads = xs.chunks_exact(4);
+        for q in &mut quads {
+            for (zi, &x) in z.iter_mut().zip(q) {
+                *zi += x - x;
+            }
+        }
+        for (zi, &x) in z.iter_mut().zip(quads.remainder()) {
+            *zi += x - x;
+        }
+        ((z[0] + z[1]) + (z[2] + z[3])).ge_mask(zero)
+    } else {
+        let mut ok = S::all();
+        for &x in xs {
+            ok &= x.finite_mask();
+        }
+        ok
+    }
+}
+
+/// Bit `i` set iff lane `i` of `s` is finite and `≥ 0` (NaN, ±∞ and negative values fail): the
+/// certificate `φᵀPφ ≥ 0` of a positive semidefinite P. For IEEE floats the finiteness is the
+/// `s − s = +0` test of [`finite_mask_of`].
+///
+/// ```
+/// use fdi_traits::arith::nonnegative_finite_mask;
+/// assert_eq!(nonnegative_finite_mask(0.0_f64), 1);
+/// assert_eq!(nonnegative_finite_mask(-0.0_f64), 1);
+/// assert_eq!(nonnegative_finite_mask(f64::INFINITY), 0);
+/// assert_eq!(nonnegative_finite_mask(-1e-300_f64), 0);
+/// ```
+#[inline(always)]
+pub fn nonnegative_finite_mask<S: Arith>(s: S) -> Mask {
+    let zero = S::splat_lit(0.0);
+    s.ge_mask(zero) & finite_mask_of(core::slice::from_ref(&s))
+}
+
 /// `W` values of `T` in lock-step: every operation acts on each lane independently (module docs).
 ///
 /// A plain array, so LLVM vectorises the lane loops with whatever vector width the enclosing
@@ -304,5 +369,73 @@ mod tests {
         assert_eq!(2.0_f64.finite_mask(), 1);
         assert_eq!(<f64 as Arith>::select(0, 1.0, 2.0), 2.0);
         assert_eq!(<f32 as Arith>::WIDTH, 1);
+    }
+
+    /// The bulk tests against the per-value definition (`is_finite` of each value, and `≥ 0`), over
+    /// every slice length up to 11 (the four sums and their remainder) with each special value at
+    /// each position, for f64, f32, lanes and — where the feature is on — the fixed-point scalar.
+    #[test]
+    fn bulk_finiteness_is_the_per_value_test() {
+        fn check<T: Real>(specials: &[T], fine: &[T]) {
+            let finite = |x: &T| nalgebra::ComplexField::is_finite(x);
+            for len in 0..=11 {
+                for pos in 0..len.max(1) {
+                    for &sp in specials.iter().chain(fine) {
+                        let xs: alloc::vec::Vec<T> = (0..len)
+                            .map(|i| if i == pos { sp } else { fine[i % fine.len()] })
+                            .collect();
+                        let want = Mask::from(xs.iter().all(finite));
+                        assert_eq!(finite_mask_of(&xs), want, "{} {xs:?}", T::NAME);
+                        // Lanes: lane l holds the slice rotated by l, so each lane differs.
+                        let lanes: alloc::vec::Vec<Lanes<T, 4>> = (0..len)
+                            .map(|i| Lanes(core::array::from_fn(|l| xs[(i + l) % len])))
+                            .collect();
+                        let want_l = (0..4).fold(0, |m, l| {
+                            let lane_ok = lanes.iter().all(|v| finite(&v.0[l]));
+                            m | Mask::from(lane_ok) << l
+                        });
+                        assert_eq!(finite_mask_of(&lanes), want_l, "lanes {lanes:?}");
+                    }
+                }
+            }
+            for &x in specials.iter().chain(fine) {
+                let want = Mask::from(finite(&x) && x >= T::zero());
+                assert_eq!(nonnegative_finite_mask(x), want, "{} {x:?}", T::NAME);
+            }
+        }
+        check(
+            &[f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY],
+            &[
+                0.0,
+                -0.0,
+                1.0,
+                -2.5,
+                f64::MAX,
+                f64::MIN,
+                5e-324,
+                -5e-324,
+                1e-308,
+                f64::EPSILON,
+            ],
+        );
+        check(
+            &[f32::NAN, f32::INFINITY, f32::NEG_INFINITY],
+            &[0.0, -0.0, 1.0, f32::MAX, f32::MIN, 1e-45, -1e-45, 3.0],
+        );
+        #[cfg(feature = "fixed")]
+        {
+            use crate::fixed::{Q15, Q31};
+            // The sentinel NaN, which `−` does not propagate (why `IEEE` is false for it).
+            assert!(!nalgebra::ComplexField::is_finite(&Q31::lit(f64::NAN)));
+            let nan = Q31::lit(f64::NAN);
+            assert!(nalgebra::ComplexField::is_finite(&(nan - nan)));
+            let q = |x: f64| Q31::lit(x);
+            check(
+                &[Q31::lit(f64::NAN)],
+                &[q(0.0), q(0.5), q(-1.0), q(0.999), q(-0.25)],
+            );
+            let q = |x: f64| Q15::lit(x);
+            check(&[Q15::lit(f64::NAN)], &[q(0.0), q(0.5), q(-1.0), q(0.25)]);
+        }
     }
 }

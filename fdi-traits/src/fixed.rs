@@ -820,6 +820,8 @@ impl<const FRAC: u32> simba::scalar::RealField for Fix<FRAC> {
 
 impl<const FRAC: u32> Real for Fix<FRAC> {
     const NAME: &'static str = NAMES[FRAC as usize];
+    /// The NaN sentinel does not propagate through `−`.
+    const IEEE: bool = false;
     #[inline(always)]
     fn lit(x: f64) -> Self {
         Self::saturating_from_f64(x)

@@ -28,10 +28,17 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + Debug + 'static {
     fn to_f64(self) -> f64;
     /// Unit roundoff scale: the machine epsilon (distance from 1 to the next larger number).
     fn eps() -> Self;
+    /// Whether the type is an IEEE 754 binary float (`f32`, `f64`): then `x − x` is `+0` for
+    /// every finite `x` and NaN for ±∞ and NaN, which the guards' bulk finiteness test
+    /// ([`finite_mask_of`](crate::arith::finite_mask_of)) relies on. `false` for the fixed-point
+    /// scalar, whose NaN is a sentinel that subtraction does not propagate. Required, so that a
+    /// new scalar has to say which it is.
+    const IEEE: bool;
 }
 
 impl Real for f32 {
     const NAME: &'static str = "f32";
+    const IEEE: bool = true;
     #[inline(always)]
     fn lit(x: f64) -> Self {
         x as f32
@@ -48,6 +55,7 @@ impl Real for f32 {
 
 impl Real for f64 {
     const NAME: &'static str = "f64";
+    const IEEE: bool = true;
     #[inline(always)]
     fn lit(x: f64) -> Self {
         x

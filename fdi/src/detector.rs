@@ -347,7 +347,7 @@ where
         if let Some(e) = &self.aux_error {
             return Err(e.clone());
         }
-        let missing = !(u.is_finite() && y.is_finite());
+        let missing = fdi_traits::arith::finite_mask_of(&[u, y]) == 0;
         if missing {
             self.missing += 1;
         }

@@ -52,6 +52,7 @@ use alloc::vec;
 use alloc::vec::Vec;
 use core::any::Any;
 
+use fdi_traits::arith::finite_mask_of;
 use fdi_traits::{FdiError, LanePlant, LaneRngs, Lanes, Plant};
 
 use crate::controller::{ClosedLoopLinear, PidConfig, PidController, PidState};
@@ -312,8 +313,8 @@ fn check_step(k: u64, u: &[f64], n_u: usize, n_pu: usize, n_y: usize) -> Result<
             found: n_y,
         });
     }
-    // A fold without early exit: the inputs are a few values per lane and almost always finite.
-    if !u.iter().fold(true, |ok, v| ok & v.is_finite()) {
+    // One branch-free pass: the inputs are a few values per lane and almost always finite.
+    if finite_mask_of(u) == 0 {
         return Err(FdiError::NonFinite {
             what: "closed-loop input",
             step: k,

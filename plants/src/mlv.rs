@@ -68,6 +68,7 @@ use alloc::boxed::Box;
 use alloc::vec::Vec;
 use core::any::Any;
 
+use fdi_traits::arith::finite_mask_of;
 use fdi_traits::{FaultSchedule, FdiError, LaneRngs, Lanes};
 use nalgebra::{DMatrix, Matrix3, Matrix3x2, Vector2, Vector3};
 
@@ -469,7 +470,7 @@ impl PhysicalPlant for Mlv {
     fn advance(&mut self, k: u64, u: &[f64], _rng: &mut dyn rand::Rng) -> Result<(), FdiError> {
         debug_assert_eq!(u.len(), 2);
         let (dv, fd) = (u[0], u[1]);
-        if !(dv.is_finite() && fd.is_finite()) {
+        if finite_mask_of(&[dv, fd]) == 0 {
             return Err(FdiError::NonFinite {
                 what: "MLV input",
                 step: k,
@@ -489,7 +490,7 @@ impl PhysicalPlant for Mlv {
                 let z = next[0];
                 let lsig = (factors[1] - 1.0) * self.cfg.params.l0;
                 let inductance = self.k_mag / (2.0 * z) + lsig;
-                if !(next.iter().all(|x| x.is_finite()) && z > 0.0 && inductance > 0.0) {
+                if !(finite_mask_of(next.as_slice()) != 0 && z > 0.0 && inductance > 0.0) {
                     return Err(FdiError::Diverged {
                         what: "MLV air gap z (the nonlinear model needs z > 0)",
                         step: k,
@@ -504,7 +505,7 @@ impl PhysicalPlant for Mlv {
                     self.pf.commit(k, factors, &mut self.cached);
                 }
                 let next = self.lti.step(&self.x, &Vector2::new(dv, fd));
-                if !next.iter().all(|x| x.is_finite()) {
+                if finite_mask_of(next.as_slice()) == 0 {
                     return Err(FdiError::NonFinite {
                         what: "MLV state",
                         step: k,
