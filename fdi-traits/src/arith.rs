@@ -131,13 +131,14 @@ impl<T: Real> Arith for T {
 /// Bit `i` set iff lane `i` of every value of `xs` is finite (every lane for an empty slice): the
 /// guards' test of a whole vector or matrix.
 ///
-/// For a single IEEE float ([`Real::IEEE`], width 1) it is one pass of arithmetic instead of a test
-/// per value: `x − x` is `+0` for a finite `x` and NaN for ±∞ and NaN, a sum of `+0` is `+0` and a
-/// NaN stays NaN, so `Σ (x − x)` is `+0` (and `≥ 0`) exactly when every value is finite. The
-/// per-value test it replaces is a few integer instructions and a branch per value (measured:
-/// −5.6 % instructions of the scalar engine's Monte Carlo study, docs/numerics.md). [`Lanes`] and
-/// other scalars test each value with [`Arith::finite_mask`]: for lanes that is what LLVM
-/// vectorises best (the sum form measured +1.6 % instructions in the lanes engine).
+/// For IEEE floats ([`Real::IEEE`]) it is one pass of arithmetic instead of a test per value:
+/// `x − x` is `+0` for a finite `x` and NaN for ±∞ and NaN, a sum of `+0` is `+0` and a NaN stays
+/// NaN, so lane `i` of `z = Σ (x − x)` is `+0` exactly when lane `i` of every value is finite.
+/// For lanes, the lanes of `z` summing to `+0` gives the common all-finite case with one
+/// comparison; otherwise `z ≥ 0` lane by lane gives the mask. The per-value test it replaces is a
+/// few integer instructions and a branch per value and lane (measured on the default Monte Carlo
+/// study: −5.9 % instructions in the scalar engine, −2.5 % in the lanes engine, docs/numerics.md).
+/// The fixed-point scalar tests each value with [`Arith::finite_mask`].
 ///
 /// ```
 /// use fdi_traits::arith::{finite_mask_of, Lanes};
@@ -153,7 +154,7 @@ impl<T: Real> Arith for T {
     reason = "x − x is the finiteness probe, not a mistake for zero"
 )]
 pub fn finite_mask_of<S: Arith>(xs: &[S]) -> Mask {
-    if <S::Elem as Real>::IEEE && S::WIDTH == 1 {
+    if <S::Elem as Real>::IEEE {
         let zero = S::splat_lit(0.0);
         // Four sums, so that a long slice is not one chain of dependent additions.
         let mut z = [zero; 4];
@@ -166,7 +167,20 @@ pub fn finite_mask_of<S: Arith>(xs: &[S]) -> Mask {
         for (zi, &x) in z.iter_mut().zip(quads.remainder()) {
             *zi += x - x;
         }
-        ((z[0] + z[1]) + (z[2] + z[3])).ge_mask(zero)
+        let z = (z[0] + z[1]) + (z[2] + z[3]);
+        if S::WIDTH == 1 {
+            return z.ge_mask(zero);
+        }
+        // Lanes: every lane finite (the common case) when the lanes of z sum to +0.
+        let mut t = z.lane(0);
+        for i in 1..S::WIDTH {
+            t += z.lane(i);
+        }
+        if t == <S::Elem as Real>::lit(0.0) {
+            S::all()
+        } else {
+            z.ge_mask(zero)
+        }
     } else {
         let mut ok = S::all();
         for &x in xs {

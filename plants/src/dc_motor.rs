@@ -48,6 +48,7 @@
 use alloc::format;
 
 use fdi_delta::structure::{Mapped, NoOffset, Offset, SecondOrder, SecondOrderConfig};
+use fdi_traits::arith::finite_mask_of;
 use fdi_traits::{FaultSchedule, FdiError, Form, PhysicalMap, Real};
 use nalgebra::{DMatrix, Matrix2, Vector2};
 
@@ -238,7 +239,7 @@ impl PhysicalPlant for DcMotor {
 
     fn advance(&mut self, k: u64, u: &[f64], _rng: &mut dyn rand::Rng) -> Result<(), FdiError> {
         let uv = Vector2::new(u[0], u[1]);
-        if !uv.iter().all(|v| v.is_finite()) {
+        if finite_mask_of(uv.as_slice()) == 0 {
             return Err(FdiError::NonFinite {
                 what: "DC motor input",
                 step: k,

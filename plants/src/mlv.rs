@@ -662,7 +662,7 @@ impl LanePhysical for MlvLanes {
             &[dv, fd],
         );
         let used = (1 << self.lanes.len()) - 1;
-        if next.iter().fold(used, |m, x| m & x.finite_mask()) != used {
+        if finite_mask_of(&next) & used != used {
             return Err(FdiError::NonFinite {
                 what: "MLV state",
                 step: k,
