@@ -5,7 +5,7 @@
 
 use fdi_traits::Real;
 
-/// True when every element is finite (a branch-free AND reduction, which vectorises).
+/// True when every element is finite ([`fdi_traits::arith::finite_mask_of`] as a `bool`).
 #[inline]
 pub(crate) fn all_finite<T: Real>(xs: &[T]) -> bool {
     fdi_traits::arith::finite_mask_of(xs) != 0

@@ -400,15 +400,26 @@ mod tests {
                             .collect();
                         let want = Mask::from(xs.iter().all(finite));
                         assert_eq!(finite_mask_of(&xs), want, "{} {xs:?}", T::NAME);
-                        // Lanes: lane l holds the slice rotated by l, so each lane differs.
-                        let lanes: alloc::vec::Vec<Lanes<T, 4>> = (0..len)
-                            .map(|i| Lanes(core::array::from_fn(|l| xs[(i + l) % len])))
-                            .collect();
-                        let want_l = (0..4).fold(0, |m, l| {
-                            let lane_ok = lanes.iter().all(|v| finite(&v.0[l]));
-                            m | Mask::from(lane_ok) << l
-                        });
-                        assert_eq!(finite_mask_of(&lanes), want_l, "lanes {lanes:?}");
+                        // Lanes: the lanes set in `pick` hold `xs`, the others the same slice
+                        // without the special value, so every mixed mask occurs.
+                        for pick in 0..16_u32 {
+                            let lanes: alloc::vec::Vec<Lanes<T, 4>> = (0..len)
+                                .map(|i| {
+                                    Lanes(core::array::from_fn(|l| {
+                                        if pick >> l & 1 == 1 {
+                                            xs[i]
+                                        } else {
+                                            fine[i % fine.len()]
+                                        }
+                                    }))
+                                })
+                                .collect();
+                            let want_l = (0..4).fold(0, |m, l| {
+                                let lane_ok = lanes.iter().all(|v| finite(&v.0[l]));
+                                m | Mask::from(lane_ok) << l
+                            });
+                            assert_eq!(finite_mask_of(&lanes), want_l, "lanes {lanes:?}");
+                        }
                     }
                 }
             }
@@ -440,14 +451,11 @@ mod tests {
         {
             use crate::fixed::{Q15, Q31};
             // The sentinel NaN, which `−` does not propagate (why `IEEE` is false for it).
-            assert!(!nalgebra::ComplexField::is_finite(&Q31::lit(f64::NAN)));
             let nan = Q31::lit(f64::NAN);
+            assert!(!nalgebra::ComplexField::is_finite(&nan));
             assert!(nalgebra::ComplexField::is_finite(&(nan - nan)));
             let q = |x: f64| Q31::lit(x);
-            check(
-                &[Q31::lit(f64::NAN)],
-                &[q(0.0), q(0.5), q(-1.0), q(0.999), q(-0.25)],
-            );
+            check(&[nan], &[q(0.0), q(0.5), q(-1.0), q(0.999), q(-0.25)]);
             let q = |x: f64| Q15::lit(x);
             check(&[Q15::lit(f64::NAN)], &[q(0.0), q(0.5), q(-1.0), q(0.25)]);
         }
