@@ -60,11 +60,8 @@ pub struct LaneFallback {
 pub struct RlsLanes<T: Real, const N: usize, const W: usize> {
     theta: [Lanes<T, W>; N],
     theta0: [Lanes<T, W>; N],
-    bufs: [[[Lanes<T, W>; N]; N]; 2],
+    p: [[Lanes<T, W>; N]; N],
     p0: [[Lanes<T, W>; N]; N],
-    cur: usize,
-    g: [Lanes<T, W>; N],
-    h: [Lanes<T, W>; N],
     alpha: Lanes<T, W>,
     /// `w/c` of `den/c = w/c + φᵀPφ`.
     w_over_c: Lanes<T, W>,
@@ -118,11 +115,8 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
         Some(RlsLanes {
             theta: splat_vec(fdi_traits::Estimator::theta(est).as_slice()),
             theta0: splat_vec(cfg.theta0.as_slice()),
-            bufs: [p, p],
+            p,
             p0: splat_mat(cfg.p0.as_slice()),
-            cur: 0,
-            g: [L::splat(T::zero()); N],
-            h: [L::splat(T::zero()); N],
             alpha: L::splat(cfg.alpha),
             w_over_c: L::splat(w_over_c),
             c: L::splat(c),
@@ -154,30 +148,30 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
         if inputs & active != active {
             return fail(!inputs, "input");
         }
-        let (lo, hi) = self.bufs.split_at_mut(1);
-        let (p, pn) = if self.cur == 0 {
-            (&lo[0], &mut hi[0])
-        } else {
-            (&hi[0], &mut lo[0])
-        };
-        let (p, pn) = (p.as_flattened(), pn.as_flattened_mut());
+        // The candidate P, g and the θ̂ candidate live in local arrays (registers where they
+        // suffice; no store can alias them) and the candidates are committed into the one P and θ̂
+        // below. Measured against the former double buffer in the struct, whose index chose every
+        // address at run time: docs/numerics.md, "Measured a ninth time".
+        let mut cand = [[L::<T, W>::splat(T::zero()); N]; N];
+        let (p, pn) = (self.p.as_flattened(), cand.as_flattened_mut());
 
         let e = y - dot(phi, &self.theta);
-        matvec_body(p, phi, &mut self.g);
-        let s = dot(phi, &self.g);
+        let mut g = [L::<T, W>::splat(T::zero()); N];
+        matvec_body(p, phi, &mut g);
+        let s = dot(phi, &g);
         let zero = L::<T, W>::splat(T::zero());
         let ok = nonnegative_finite_mask(s);
         if ok & active != active {
             return fail(!ok, "quadratic_form");
         }
-        let den_c = dot_from(self.w_over_c, phi, &self.g);
+        let den_c = dot_from(self.w_over_c, phi, &g);
         let kappa = self.alpha / den_c;
         let den = self.c * den_c;
         let kp_a = self.scaling.coefficient(kappa);
         let finite = match self.scaling {
-            Scaling::None => symmetric_body(p, pn, &self.g, kp_a, |x| x),
-            Scaling::Increment(r) => symmetric_body(p, pn, &self.g, kp_a, move |x| x + r * x),
-            Scaling::Factor(f) => symmetric_body(p, pn, &self.g, kp_a, move |x| x * f),
+            Scaling::None => symmetric_body(p, pn, &g, kp_a, |x| x),
+            Scaling::Increment(r) => symmetric_body(p, pn, &g, kp_a, move |x| x + r * x),
+            Scaling::Factor(f) => symmetric_body(p, pn, &g, kp_a, move |x| x * f),
         };
         // `finite` covers the diagonal.
         let mut diag = finite;
@@ -188,25 +182,25 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
             return fail(!diag, "covariance");
         }
         let ke = kappa * e;
-        let th_ok = theta_candidate(&mut self.h, &self.theta, &self.g, ke);
+        let mut h = [L::<T, W>::splat(T::zero()); N];
+        let th_ok = theta_candidate(&mut h, &self.theta, &g, ke);
         if th_ok & active != active {
             return fail(!th_ok, "theta");
         }
         if active == <L<T, W> as Arith>::all() {
-            core::mem::swap(&mut self.theta, &mut self.h);
-            self.cur ^= 1;
+            self.theta = h;
+            self.p = cand;
         } else {
-            // keep the inactive lanes: θ̂ and the current P take the candidate where active
-            for (t, h) in self.theta.iter_mut().zip(self.h.iter()) {
+            // keep the inactive lanes: θ̂ and P take the candidate where active
+            for (t, h) in self.theta.iter_mut().zip(h.iter()) {
                 *t = L::select(active, *h, *t);
             }
-            let (lo, hi) = self.bufs.split_at_mut(1);
-            let (p, pn) = if self.cur == 0 {
-                (&mut lo[0], &hi[0])
-            } else {
-                (&mut hi[0], &lo[0])
-            };
-            for (x, c) in p.as_flattened_mut().iter_mut().zip(pn.as_flattened()) {
+            for (x, c) in self
+                .p
+                .as_flattened_mut()
+                .iter_mut()
+                .zip(cand.as_flattened())
+            {
                 *x = L::select(active, *c, *x);
             }
         }
@@ -228,7 +222,7 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
 
     /// P of every lane (column-major, exactly symmetric).
     pub fn p(&self) -> &[[L<T, W>; N]; N] {
-        &self.bufs[self.cur]
+        &self.p
     }
 
     /// The guard counters of lane `i` (only `updates` can be non-zero: any other guard activity
@@ -243,7 +237,7 @@ impl<T: Real, const N: usize, const W: usize> RlsLanes<T, N, W> {
     /// Every lane back to θ̂(0), P(0), no updates.
     pub fn reset(&mut self) {
         self.theta = self.theta0;
-        self.bufs[self.cur] = self.p0;
+        self.p = self.p0;
         self.updates = [0; W];
     }
 }

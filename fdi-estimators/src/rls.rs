@@ -100,6 +100,21 @@ pub(crate) fn symmetric_body<T: Arith>(
     a: impl Fn(T) -> T,
 ) -> Mask {
     let n = g.len();
+    if T::WIDTH > 1 && n <= INLINE_MAX {
+        // Lanes, small sizes: the upper triangle, each element also stored at its mirror position
+        // (the value x_ji would be recomputed as: p_ji = p_ij and g_j·g_i = g_i·g_j), two thirds
+        // of the arithmetic for n = 3 (docs/numerics.md, "Measured a ninth time"). The scalar
+        // update keeps the full pass, which measured faster there.
+        for j in 0..n {
+            let gj = g[j];
+            for i in 0..=j {
+                let x = a(p[j * n + i]) - kp * (g[i] * gj);
+                pn[j * n + i] = x;
+                pn[i * n + j] = x;
+            }
+        }
+        return finite_mask_of(pn);
+    }
     for ((pcol, ncol), &gj) in p.chunks_exact(n).zip(pn.chunks_exact_mut(n)).zip(g) {
         for ((x, &pij), &gi) in ncol.iter_mut().zip(pcol).zip(g) {
             *x = a(pij) - kp * (gi * gj);
