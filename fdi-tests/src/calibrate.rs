@@ -16,7 +16,10 @@
 //!   counts, so a sharded Monte Carlo gives bit-identical thresholds for any sharding and any order
 //!   (P² is not mergeable; t-digest and KLL merge only approximately and depend on insertion order);
 //! * **bounded memory**: at most 2·⌈ln(max/min)/ln γ⌉ + 5 buckets (≈ 83 000 for the defaults), but only
-//!   occupied buckets are stored (a sorted map), typically a few thousand for a test statistic.
+//!   pages of [`PAGE`] consecutive buckets that hold a value are stored (a sorted map of pages),
+//!   typically a few for a test statistic. A push finds its page through a cache of the last page
+//!   used (a test statistic moves little from one sample to the next) and counts with an index,
+//!   not a map search per value.
 //!
 //! Bucket indices are computed with `ln` and then corrected against the same `exp`-based edge
 //! function that produces thresholds, so a value is never counted on the wrong side of a returned
@@ -39,8 +42,10 @@
 //! restarts). The first alarm is unaffected by restarts, so the per-run target is exact; a per-sample
 //! target then refers to the non-restarting test (`restart: false`).
 
+use alloc::boxed::Box;
 use alloc::collections::BTreeMap;
 use alloc::format;
+use alloc::vec::Vec;
 
 use fdi_traits::{Bounds, Decision, FdiError};
 
@@ -69,6 +74,75 @@ impl Default for SketchConfig {
     }
 }
 
+/// Consecutive bucket keys per page of a [`QuantileSketch`]'s store (8 KiB of counts).
+pub const PAGE: usize = 1024;
+
+/// The bucket counts: pages of [`PAGE`] consecutive keys, allocated when a key in them is first
+/// counted, found through a sorted map of page numbers and a cache of the last page used.
+#[derive(Clone, Debug, Default)]
+struct PagedCounts {
+    /// Page number (key div PAGE, rounded down) → index into `pages`, in key order.
+    index: BTreeMap<i32, usize>,
+    pages: Vec<Box<[u64; PAGE]>>,
+    /// The last page used: (page number, index into `pages`).
+    last: Option<(i32, usize)>,
+    /// Keys with a count > 0.
+    occupied: usize,
+}
+
+impl PagedCounts {
+    fn split(k: i32) -> (i32, usize) {
+        (
+            k.div_euclid(PAGE as i32),
+            k.rem_euclid(PAGE as i32) as usize,
+        )
+    }
+
+    /// Adds `c > 0` to the count of key `k`.
+    #[inline(always)]
+    fn add(&mut self, k: i32, c: u64) {
+        let (page, at) = Self::split(k);
+        let i = match self.last {
+            Some((p, i)) if p == page => i,
+            _ => self.open(page),
+        };
+        let n = &mut self.pages[i][at];
+        self.occupied += usize::from(*n == 0);
+        *n += c;
+    }
+
+    /// The index of `page` (allocated if new), which becomes the cached page.
+    #[inline(never)]
+    fn open(&mut self, page: i32) -> usize {
+        let next = self.pages.len();
+        let i = *self.index.entry(page).or_insert(next);
+        if i == next {
+            self.pages.push(Box::new([0; PAGE]));
+        }
+        self.last = Some((page, i));
+        i
+    }
+
+    /// (key, count) of every key with a count > 0, in increasing key order.
+    fn iter(&self) -> impl DoubleEndedIterator<Item = (i32, u64)> + '_ {
+        self.index.iter().flat_map(move |(&page, &i)| {
+            let base = page * PAGE as i32;
+            self.pages[i]
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| **c > 0)
+                .map(move |(j, &c)| (base + j as i32, c))
+        })
+    }
+}
+
+/// Equal counts per key (the pages' allocation order and the cache do not matter).
+impl PartialEq for PagedCounts {
+    fn eq(&self, other: &Self) -> bool {
+        self.occupied == other.occupied && self.iter().eq(other.iter())
+    }
+}
+
 /// Streaming, mergeable quantile sketch with relative accuracy (see the module docs).
 #[derive(Clone, Debug, PartialEq)]
 pub struct QuantileSketch {
@@ -80,7 +154,7 @@ pub struct QuantileSketch {
     /// the bucket without checking it against the edges ([`Self::index`]).
     margin: f64,
     /// Signed keys: 0 is |x| < m; +(i + 1) is [m γⁱ, m γⁱ⁺¹); −(i + 1) is (−m γⁱ⁺¹, −m γⁱ].
-    buckets: BTreeMap<i32, u64>,
+    buckets: PagedCounts,
     pos_inf: u64,
     neg_inf: u64,
     nan: u64,
@@ -131,7 +205,7 @@ impl QuantileSketch {
                 cfg.max_magnitude / cfg.min_magnitude,
                 ln_gamma,
             ),
-            buckets: BTreeMap::new(),
+            buckets: PagedCounts::default(),
             pos_inf: 0,
             neg_inf: 0,
             nan: 0,
@@ -161,9 +235,14 @@ impl QuantileSketch {
         (self.count > 0).then_some((self.min, self.max))
     }
 
-    /// Occupied buckets (the memory in use, in units of one map entry).
+    /// Occupied buckets (buckets holding a value).
     pub fn buckets(&self) -> usize {
-        self.buckets.len()
+        self.buckets.occupied
+    }
+
+    /// Allocated pages of [`PAGE`] bucket counts each (the memory in use: 8 KiB a page).
+    pub fn pages(&self) -> usize {
+        self.buckets.pages.len()
     }
 
     /// m γⁱ, the lower edge of regular bucket i ≥ 0 (the one function defining edges).
@@ -229,7 +308,7 @@ impl QuantileSketch {
         } else if x == f64::NEG_INFINITY {
             self.neg_inf += 1;
         } else {
-            *self.buckets.entry(self.key(x)).or_insert(0) += 1;
+            self.buckets.add(self.key(x), 1);
         }
     }
 
@@ -241,8 +320,8 @@ impl QuantileSketch {
                 "cannot merge sketches with different configurations",
             ));
         }
-        for (&k, &c) in &other.buckets {
-            *self.buckets.entry(k).or_insert(0) += c;
+        for (k, c) in other.buckets.iter() {
+            self.buckets.add(k, c);
         }
         self.pos_inf += other.pos_inf;
         self.neg_inf += other.neg_inf;
@@ -322,7 +401,7 @@ impl QuantileSketch {
         if above > allowed {
             return Ok(f64::INFINITY);
         }
-        for (&k, &c) in self.buckets.iter().rev() {
+        for (k, c) in self.buckets.iter().rev() {
             if above + c > allowed {
                 return Ok(self.upper_edge(k).min(self.max));
             }
@@ -343,7 +422,7 @@ impl QuantileSketch {
         if below > allowed {
             return Ok(f64::NEG_INFINITY);
         }
-        for (&k, &c) in self.buckets.iter() {
+        for (k, c) in self.buckets.iter() {
             if below + c > allowed {
                 return Ok(self.lower_edge(k).max(self.min));
             }
@@ -554,6 +633,59 @@ mod tests {
 
     fn sketch() -> QuantileSketch {
         QuantileSketch::new(SketchConfig::default()).unwrap()
+    }
+
+    /// The paged store against a sorted map of the same (key, count) additions: keys on both
+    /// sides of page boundaries, negative keys (the page of −1 is −1, not 0), repeats, the
+    /// cached page and a jump away from it; both iteration orders; equality regardless of the
+    /// order in which pages were allocated.
+    #[test]
+    fn paged_counts_are_a_sorted_map() {
+        let p = PAGE as i32;
+        let keys = [
+            0,
+            1,
+            -1,
+            p - 1,
+            p,
+            -p,
+            -p - 1,
+            -p + 1,
+            3 * p + 7,
+            -5 * p,
+            0,
+            0,
+            p,
+            -1,
+            2 * p - 1,
+            83_000,
+            -83_000,
+            42,
+            41,
+            43,
+            42,
+        ];
+        let mut store = PagedCounts::default();
+        let mut reference = BTreeMap::new();
+        for (j, &k) in keys.iter().enumerate() {
+            let c = 1 + j as u64 % 3;
+            store.add(k, c);
+            *reference.entry(k).or_insert(0u64) += c;
+        }
+        let want: Vec<(i32, u64)> = reference.iter().map(|(&k, &c)| (k, c)).collect();
+        assert_eq!(store.iter().collect::<Vec<_>>(), want);
+        let mut rev = want.clone();
+        rev.reverse();
+        assert_eq!(store.iter().rev().collect::<Vec<_>>(), rev);
+        assert_eq!(store.occupied, reference.len());
+
+        let mut backwards = PagedCounts::default();
+        for &(k, c) in want.iter().rev() {
+            backwards.add(k, c);
+        }
+        assert_eq!(backwards, store);
+        backwards.add(1, 1);
+        assert_ne!(backwards, store);
     }
 
     /// The bucket index as it was computed before the unchecked fast path (ln, then corrected
