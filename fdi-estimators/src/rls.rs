@@ -82,15 +82,16 @@ const INLINE_MAX: usize = 4;
 /// lower triangle (no strided pass). Measured crossover on the development machine: n ≈ 16–32.
 const MIRROR_MAX: usize = 16;
 
-/// The candidate covariance of the symmetric form, written in one pass over the whole matrix:
-/// `x_ij = a(p_ij) − a(κP)·(g_i·g_j)`. Exactly symmetric by construction (g_i·g_j = g_j·g_i and
-/// p_ij = p_ji bit for bit, so x_ji is x_ij recomputed, not copied): the same result as computing
-/// the upper triangle and mirroring it, without the strided mirror pass. Returns true if every
-/// element is finite (a separate contiguous AND reduction, which vectorises).
+/// The candidate covariance of the symmetric form, `x_ij = a(p_ij) − a(κP)·(g_i·g_j)`. Exactly
+/// symmetric by construction (g_i·g_j = g_j·g_i and p_ij = p_ji bit for bit, so x_ji recomputed
+/// equals x_ij): a scalar `T` computes it in one pass over the whole matrix, without a strided
+/// mirror pass; lanes of small size compute the upper triangle and store each element at its
+/// mirror too (two thirds of the arithmetic; the faster choice for each, measured) — the same
+/// values either way. Returns the finite mask of the result (bit i set iff lane i of every
+/// element is finite; one bulk test, [`finite_mask_of`]).
 ///
 /// Generic over [`Arith`]: the scalar estimator (`T`) and the lock-step lanes
-/// ([`RlsLanes`](crate::RlsLanes)) run this one pass; the returned mask has bit i set iff lane i of
-/// every element is finite.
+/// ([`RlsLanes`](crate::RlsLanes)) run this one function.
 #[inline(always)]
 pub(crate) fn symmetric_body<T: Arith>(
     p: &[T],
@@ -102,9 +103,8 @@ pub(crate) fn symmetric_body<T: Arith>(
     let n = g.len();
     if T::WIDTH > 1 && n <= INLINE_MAX {
         // Lanes, small sizes: the upper triangle, each element also stored at its mirror position
-        // (the value x_ji would be recomputed as: p_ji = p_ij and g_j·g_i = g_i·g_j), two thirds
-        // of the arithmetic for n = 3 (docs/numerics.md, "Measured a ninth time"). The scalar
-        // update keeps the full pass, which measured faster there.
+        // (docs/numerics.md, "Measured a ninth time"; the scalar update measured faster with the
+        // full pass below).
         for j in 0..n {
             let gj = g[j];
             for i in 0..=j {
