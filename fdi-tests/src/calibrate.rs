@@ -688,6 +688,21 @@ mod tests {
         assert_ne!(backwards, store);
     }
 
+    /// `buckets()` and `pages()` of a sketch, from the bucket keys worked out by hand (γ − 1 =
+    /// 1e-3, m = 1e-6: key(x) = ⌊ln(x/m)/ln(1.001)⌋ + 1 for x > 0): 1.0 → 13 823 and 1.5 →
+    /// 14 229 (both in page 13 = keys 13 312..14 335), 1e3 → 20 734 (page 20), −1.0 → −13 823
+    /// (page −14); 1.0 twice is one bucket.
+    #[test]
+    fn pages_hold_the_occupied_buckets() {
+        let mut s = sketch();
+        assert_eq!((s.buckets(), s.pages()), (0, 0));
+        for x in [1.0, 1.5, 1.0, 1e3, -1.0] {
+            s.push(x);
+        }
+        assert_eq!(s.buckets(), 4);
+        assert_eq!(s.pages(), 3);
+    }
+
     /// The bucket index as it was computed before the unchecked fast path (ln, then corrected
     /// against the exp-based edges on every value).
     fn index_reference(s: &QuantileSketch, a: f64) -> i32 {

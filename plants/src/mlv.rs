@@ -490,7 +490,7 @@ impl PhysicalPlant for Mlv {
                 let z = next[0];
                 let lsig = (factors[1] - 1.0) * self.cfg.params.l0;
                 let inductance = self.k_mag / (2.0 * z) + lsig;
-                if !(finite_mask_of(next.as_slice()) != 0 && z > 0.0 && inductance > 0.0) {
+                if finite_mask_of(next.as_slice()) == 0 || !(z > 0.0 && inductance > 0.0) {
                     return Err(FdiError::Diverged {
                         what: "MLV air gap z (the nonlinear model needs z > 0)",
                         step: k,
